@@ -1,0 +1,72 @@
+"""Elaboration and run-time parameters shared by the gateware, the model and the tools."""
+
+from dataclasses import dataclass
+from fractions import Fraction
+
+__all__ = ["HarrisConfig"]
+
+
+@dataclass(frozen=True)
+class HarrisConfig:
+    """Parameters of one Harris detector.
+
+    Parameters
+    ----------
+    max_width : int
+        Longest line the line buffers hold (elaboration time). Frames of any width up to it,
+        and any height, can follow each other at run time.
+    gaussian : int
+        Size of the binomial window: 3 ([1 2 1]/4 per axis) or 5 ([1 4 6 4 1]/16 per axis).
+    k : Fraction or float or str
+        Harris sensitivity. It must be an exact dyadic fraction (``n / 2**b``) in (0, 1/4), so
+        that ``k·trace²`` is a shift-and-add in the gateware. Stored as a ``Fraction``.
+    threshold : int
+        Run-time corner threshold in score units: a corner needs ``score > threshold``.
+        0 keeps every positive local maximum.
+
+    Raises
+    ------
+    ValueError
+        If a parameter is out of range.
+    """
+
+    max_width: int = 640
+    gaussian: int = 5
+    k: Fraction = Fraction(13, 256)
+    threshold: int = 0
+
+    def __post_init__(self):
+        if not isinstance(self.max_width, int) or isinstance(self.max_width, bool) or self.max_width < 2:
+            raise ValueError(f"max_width must be an integer of at least 2, not {self.max_width!r}")
+        if self.gaussian not in (3, 5):
+            raise ValueError(f"gaussian must be 3 or 5, not {self.gaussian!r}")
+        try:
+            k = Fraction(self.k)
+        except (TypeError, ValueError):
+            raise ValueError(f"k must be a number, not {self.k!r}") from None
+        if not 0 < k < Fraction(1, 4) or k.denominator & (k.denominator - 1):
+            raise ValueError(f"k must be a dyadic fraction n/2**b in (0, 1/4), not {self.k!r}")
+        object.__setattr__(self, "k", k)
+        if (not isinstance(self.threshold, int) or isinstance(self.threshold, bool)
+                or not 0 <= self.threshold < 2 ** 31):
+            raise ValueError(f"threshold must be an integer in [0, 2**31), not {self.threshold!r}")
+
+    @property
+    def radius(self):
+        """Radius of the Gaussian window (1 or 2)."""
+        return self.gaussian // 2
+
+    @property
+    def k_num(self):
+        """Numerator of k."""
+        return self.k.numerator
+
+    @property
+    def k_shift(self):
+        """log2 of the denominator of k."""
+        return self.k.denominator.bit_length() - 1
+
+    @property
+    def sigma(self):
+        """Standard deviation of the binomial window, the matching scikit-image sigma."""
+        return (self.radius / 2) ** 0.5
