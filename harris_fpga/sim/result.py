@@ -1,0 +1,47 @@
+"""What a simulation of the detector returns, whichever engine ran it."""
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+__all__ = ["SimResult"]
+
+
+@dataclass
+class SimResult:
+    """The hardware's outputs for one frame.
+
+    Attributes
+    ----------
+    stages : dict[str, numpy.ndarray]
+        Every stage captured from the per-pixel taps, keyed as in
+        :data:`harris_fpga.model.STAGES`, each H×W int64.
+    corners : numpy.ndarray
+        N×3 int64 (x, y, score) from the corner stream, in the order emitted.
+    cycles : int
+        Clock cycles from the first accepted input pixel to the last output transfer.
+    pixel_cycles : numpy.ndarray
+        H×W int64: the cycle (counted like ``cycles``) at which each pixel's taps came out.
+    corner_cycles : numpy.ndarray
+        N int64: the cycle at which each corner record came out.
+    backend : str
+        ``"pysim"`` or ``"verilator"``.
+    """
+
+    stages: dict
+    corners: np.ndarray
+    cycles: int
+    pixel_cycles: np.ndarray
+    corner_cycles: np.ndarray
+    backend: str
+    wall_s: float = field(default=0.0)
+
+    @property
+    def pixels(self):
+        """Number of pixels in the frame."""
+        return int(self.stages["gray"].size)
+
+    @property
+    def cycles_per_pixel(self):
+        """Clock cycles per pixel, latency included."""
+        return self.cycles / self.pixels
