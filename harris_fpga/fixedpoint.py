@@ -44,6 +44,8 @@ TRACE = unsigned(16)       # 2·32 512 = 65 024 < 2**16
 SCORE = signed(32)         # det − k·trace² > -(2**30 + 2**28)
 
 SQUARE_MAX = 1020 ** 2
+G_DIAG_MAX = SQUARE_MAX >> G_EXTRA_SHIFT          # 32 512
+G_CROSS_MIN = (-SQUARE_MAX) >> G_EXTRA_SHIFT      # -32 513
 
 
 def binomial(size):
@@ -66,8 +68,6 @@ def g_shift(size):
 
 def score_bounds(config):
     """Exact (min, max) of the score over all inputs, from the g ranges above."""
-    g_max = SQUARE_MAX >> G_EXTRA_SHIFT
-    g_min = (-SQUARE_MAX) >> G_EXTRA_SHIFT
-    lo = -(g_min * g_min) - ((config.k_num * (2 * g_max) ** 2) >> config.k_shift)
-    hi = g_max * g_max
+    lo = -(G_CROSS_MIN ** 2) - ((config.k_num * (2 * G_DIAG_MAX) ** 2) >> config.k_shift)
+    hi = G_DIAG_MAX ** 2
     return lo, hi

@@ -10,7 +10,7 @@ from amaranth.lib import data
 
 from .. import fixedpoint as fx
 
-__all__ = ["Pixel", "Corner", "COORD", "tap_layout"]
+__all__ = ["Pixel", "Corner", "COORD", "tap_layout", "taps_layout"]
 
 #: Width of the x and y coordinates in corner records: frames up to 65 535 × 65 535.
 COORD = unsigned(16)
@@ -48,3 +48,9 @@ def tap_layout():
         "mask": 1,
         "eol": 1, "eof": 1,
     })
+
+
+def taps_layout(names, enabled):
+    """The tap fields ``names`` carried along a stage, or nothing when taps are disabled."""
+    full = dict(tap_layout())
+    return data.StructLayout({n: full[n].shape for n in names} if enabled else {})

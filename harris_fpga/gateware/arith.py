@@ -1,0 +1,18 @@
+"""Multiplier-free arithmetic helpers."""
+
+__all__ = ["const_mul"]
+
+
+def const_mul(x, c):
+    """``x · c`` for a non-negative integer constant, as a sum of shifts.
+
+    Synthesis would otherwise map a constant product onto a DSP multiplier, which the iCE40
+    has too few of to spend on binomial weights.
+    """
+    if not isinstance(c, int) or c < 0:
+        raise ValueError(f"Constant must be a non-negative integer, not {c!r}")
+    terms = [x << b for b in range(c.bit_length()) if c >> b & 1]
+    total = terms[0] if terms else 0 * x
+    for t in terms[1:]:
+        total = total + t
+    return total

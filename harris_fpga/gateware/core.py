@@ -1,0 +1,142 @@
+"""The Harris detector: every stage joined into one streaming pipeline."""
+
+from amaranth.hdl import Module, Signal
+from amaranth.lib import stream, wiring
+from amaranth.lib.wiring import In, Out
+
+from .. import fixedpoint as fx
+from ..config import HarrisConfig
+from .corner_stream import CornerStream
+from .fork import StreamFork
+from .framing import framed
+from .gaussian import Gaussian
+from .harris import HarrisExtractor
+from .layouts import Corner, Pixel, tap_layout
+from .nms import NonMaxSuppression
+from .pmu import PixelManagementUnit
+from .square import Square
+from .stream_buffer import StreamBuffer, column_layout
+from .threshold import THRESHOLD, ThresholdingUnit
+from .xy_gradient import XYGradient
+
+__all__ = ["HarrisDetector"]
+
+
+class HarrisDetector(wiring.Component):
+    """A Harris corner detector taking one pixel per clock.
+
+    Parameters
+    ----------
+    config : HarrisConfig
+        ``max_width``, ``gaussian`` and ``k`` are fixed here; ``config.threshold`` is only the
+        model's default, the hardware takes the ``threshold`` port.
+    taps : bool
+        Also output every stage of every pixel on ``pixels`` (for simulation and tests; it
+        widens the suppression line buffers to hold them).
+
+    Attributes
+    ----------
+    i : In(stream.Signature(Pixel))
+        Frames in raster order, lines of 1 to ``max_width`` pixels, any number of lines.
+    threshold : In(unsigned(31))
+        Sampled with each frame's first pixel.
+    corners : Out(stream.Signature(Corner))
+        The frame's corners in raster order, then its closing record.
+    pixels : Out(stream.Signature(tap_layout())), only with ``taps``
+        Every stage of every pixel, in raster order.
+    """
+
+    def __init__(self, config=HarrisConfig(), *, taps=False):
+        if not isinstance(config, HarrisConfig):
+            raise TypeError(f"Configuration must be a HarrisConfig, not {config!r}")
+        self._config = config
+        self._taps = bool(taps)
+        members = {
+            "i": In(stream.Signature(Pixel)),
+            "threshold": In(THRESHOLD),
+            "corners": Out(stream.Signature(Corner)),
+        }
+        if self._taps:
+            members["pixels"] = Out(stream.Signature(tap_layout()))
+        super().__init__(members)
+
+    @property
+    def config(self):
+        return self._config
+
+    @property
+    def taps(self):
+        return self._taps
+
+    def elaborate(self, platform):
+        # One frame is in flight at a time: after a frame's last pixel the input waits until
+        # that pixel has passed the thresholding unit. This lets every stage learn the width of
+        # its own frame from the end-of-line markers, and lets one register hold the threshold;
+        # the gap it costs is the pipeline latency, a few lines, shorter than any vertical
+        # blanking interval.
+        m = Module()
+        cfg = self._config
+        taps = self._taps
+        rg = cfg.radius
+        rows = 2 * rg + 1                        # gradient rows per column
+
+        m.submodules.stream_buffer = sb = StreamBuffer(fx.GRAY, rows=rows + 2,
+                                                       max_width=cfg.max_width)
+        m.submodules.pmu = pmu = PixelManagementUnit(column_layout(fx.GRAY, rows + 2), cols=3)
+        m.submodules.xy_gradient = grad = XYGradient(rows=rows, taps=taps)
+        m.submodules.square = sq = Square(grad.output_layout, rows=rows, taps=taps)
+        m.submodules.gaussian = gauss = Gaussian(sq.output_layout, size=cfg.gaussian, taps=taps)
+        m.submodules.harris = harris = HarrisExtractor(gauss.output_layout, config=cfg, taps=taps)
+        m.submodules.nms = nms = NonMaxSuppression(harris.output_layout, max_width=cfg.max_width)
+        m.submodules.threshold = thr = ThresholdingUnit(nms.output_layout)
+        m.submodules.corner_stream = cs = CornerStream(thr.output_layout)
+        wiring.connect(m, sb.o, pmu.i)
+        wiring.connect(m, pmu.o, grad.i)
+        wiring.connect(m, grad.o, sq.i)
+        wiring.connect(m, sq.o, gauss.i)
+        wiring.connect(m, gauss.o, harris.i)
+        wiring.connect(m, harris.o, nms.i)
+        wiring.connect(m, nms.o, thr.i)
+        wiring.connect(m, wiring.flipped(self.corners), cs.o)
+
+        # Frame gate and threshold register.
+        draining = Signal()
+        in_frame = Signal()
+        threshold = Signal(THRESHOLD)
+        m.d.comb += [
+            sb.i.payload.value.eq(self.i.payload.data),
+            sb.i.payload.eol.eq(self.i.payload.eol),
+            sb.i.payload.eof.eq(self.i.payload.eof),
+            sb.i.valid.eq(self.i.valid & ~draining),
+            self.i.ready.eq(sb.i.ready & ~draining),
+            thr.threshold.eq(threshold),
+        ]
+        with m.If(self.i.valid & self.i.ready):
+            m.d.sync += in_frame.eq(~self.i.payload.eof)
+            with m.If(~in_frame):
+                m.d.sync += threshold.eq(self.threshold)
+            with m.If(self.i.payload.eof):
+                m.d.sync += draining.eq(1)
+        with m.If(thr.o.valid & thr.o.ready & thr.o.payload.eof):
+            m.d.sync += draining.eq(0)
+
+        if not taps:
+            wiring.connect(m, thr.o, cs.i)
+            return m
+
+        m.submodules.fork = fork = StreamFork(framed(thr.output_layout), count=2)
+        wiring.connect(m, thr.o, fork.i)
+        wiring.connect(m, fork.o[0], cs.i)
+        tapped = fork.o[1]
+        v = tapped.payload.value
+        m.d.comb += [
+            self.pixels.valid.eq(tapped.valid),
+            tapped.ready.eq(self.pixels.ready),
+            self.pixels.payload.score.eq(v.score),
+            self.pixels.payload.mask.eq(v.mask),
+            self.pixels.payload.eol.eq(tapped.payload.eol),
+            self.pixels.payload.eof.eq(tapped.payload.eof),
+        ]
+        for name in ("gray", "ix", "iy", "ixx", "iyy", "ixy", "gxx", "gyy", "gxy"):
+            m.d.comb += getattr(self.pixels.payload, name).eq(getattr(v.taps, name))
+        return m

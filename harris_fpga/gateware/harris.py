@@ -1,0 +1,85 @@
+"""Harris extractor: the corner response from the three smoothed products."""
+
+from amaranth.hdl import Module, Signal
+from amaranth.lib import data, stream, wiring
+from amaranth.lib.wiring import In, Out
+
+from .. import fixedpoint as fx
+from ..config import HarrisConfig
+from .arith import const_mul
+from .framing import framed, framed_stream, register
+from .layouts import taps_layout
+
+__all__ = ["HarrisExtractor"]
+
+_TAPS = ["gray", "ix", "iy", "ixx", "iyy", "ixy"]
+
+
+class HarrisExtractor(wiring.Component):
+    """``score = gxx·gyy − gxy² − ((k_num·(gxx + gyy)²) >> k_shift)``, in three register stages.
+
+    The seed report's equation subtracted the squared *difference*; the Harris response uses
+    the trace, the sum. k is dyadic, so k·trace² is a shift-and-add and one floor shift. Each
+    multiplier is at most 16×16 bits (see :mod:`harris_fpga.fixedpoint`).
+
+    Attributes
+    ----------
+    i : In(framed(Gaussian.output_layout))
+    o : Out(framed({score: s32, taps: {gray … gxy}}))
+    """
+
+    def __init__(self, input_layout, *, config=HarrisConfig(), taps=False):
+        self._config = config
+        self._taps = taps
+        later = _TAPS + ["gxx", "gyy", "gxy"]
+        self._products_layout = data.StructLayout({
+            "ac": range(fx.G_DIAG_MAX ** 2 + 1), "bb": range(fx.G_CROSS_MIN ** 2 + 1),
+            "trace": fx.TRACE, "taps": taps_layout(later, taps),
+        })
+        self._terms_layout = data.StructLayout({
+            "det": fx.DET, "tt": range((2 * fx.G_DIAG_MAX) ** 2 + 1),
+            "taps": taps_layout(later, taps),
+        })
+        self.output_layout = data.StructLayout({"score": fx.SCORE, "taps": taps_layout(later, taps)})
+        super().__init__({
+            "i": In(framed_stream(input_layout)),
+            "o": Out(framed_stream(self.output_layout)),
+        })
+
+    def elaborate(self, platform):
+        m = Module()
+        v = self.i.payload.value
+
+        products = stream.Signature(framed(self._products_layout)).create()
+        p = Signal(self._products_layout)
+        m.d.comb += [
+            p.ac.eq(v.gxx * v.gyy),
+            p.bb.eq(v.gxy * v.gxy),
+            p.trace.eq(v.gxx + v.gyy),
+        ]
+        if self._taps:
+            for name in _TAPS:
+                m.d.comb += getattr(p.taps, name).eq(getattr(v.taps, name))
+            for name in ("gxx", "gyy", "gxy"):
+                m.d.comb += getattr(p.taps, name).eq(getattr(v, name))
+        register(m, self.i, products, p)
+
+        terms = stream.Signature(framed(self._terms_layout)).create()
+        t = Signal(self._terms_layout)
+        pv = products.payload.value
+        m.d.comb += [
+            t.det.eq(pv.ac - pv.bb),
+            t.tt.eq(pv.trace * pv.trace),
+            t.taps.eq(pv.taps),
+        ]
+        register(m, products, terms, t)
+
+        out = Signal(self.output_layout)
+        tv = terms.payload.value
+        k_term = const_mul(tv.tt, self._config.k_num) >> self._config.k_shift
+        m.d.comb += [
+            out.score.eq(tv.det - k_term),
+            out.taps.eq(tv.taps),
+        ]
+        register(m, terms, self.o, out)
+        return m

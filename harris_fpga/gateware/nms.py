@@ -1,0 +1,76 @@
+"""Non-maximum suppression over the 3×3 neighbourhood of every score."""
+
+from amaranth.hdl import Module, Signal
+from amaranth.lib import data, wiring
+from amaranth.lib.wiring import In, Out
+
+from .. import fixedpoint as fx
+from .framing import framed_stream, register
+from .pmu import PixelManagementUnit
+from .stream_buffer import StreamBuffer, column_layout
+
+__all__ = ["NonMaxSuppression"]
+
+
+class NonMaxSuppression(wiring.Component):
+    """Flags each pixel whose score is the maximum of its 3×3 neighbourhood.
+
+    Ties are broken in raster order, as scikit-image's corner_peaks does: a pixel must beat
+    the four neighbours before it (the row above, and its left) strictly, and at least equal
+    the four after it, so of two equal adjacent maxima only the first is kept. Neighbours
+    outside the image do not take part. Scores are compared exactly (two 32-bit lines of
+    line buffer).
+
+    Attributes
+    ----------
+    i : In(framed({score: s32, taps}))
+    o : Out(framed({score: s32, is_max: 1, taps}))
+    """
+
+    def __init__(self, input_layout, *, max_width):
+        self._input_layout = input_layout
+        self._max_width = max_width
+        self.output_layout = data.StructLayout({
+            "score": fx.SCORE, "is_max": 1, "taps": dict(input_layout)["taps"].shape,
+        })
+        super().__init__({
+            "i": In(framed_stream(input_layout)),
+            "o": Out(framed_stream(self.output_layout)),
+        })
+
+    def elaborate(self, platform):
+        m = Module()
+        m.submodules.lines = lines = StreamBuffer(self._input_layout, rows=3,
+                                                  max_width=self._max_width)
+        m.submodules.pmu = pmu = PixelManagementUnit(column_layout(self._input_layout, 3), cols=3)
+        wiring.connect(m, wiring.flipped(self.i), lines.i)
+        wiring.connect(m, lines.o, pmu.i)
+
+        win = pmu.o.payload.value.win
+        col_ok = pmu.o.payload.value.col_ok
+        centre = win[1].col[1]
+        beats = []
+        for row in range(3):
+            for col in range(3):
+                if row == col == 1:
+                    continue
+                ok = col_ok[col] & win[col].row_ok[row]
+                n = win[col].col[row].score
+                earlier = row == 0 or (row == 1 and col == 0)
+                beats.append(~ok | ((centre.score > n) if earlier else (centre.score >= n)))
+        out = Signal(self.output_layout)
+        m.d.comb += [
+            out.score.eq(centre.score),
+            out.is_max.eq(all_of(beats)),
+            out.taps.eq(centre.taps),
+        ]
+        register(m, pmu.o, self.o, out)
+        return m
+
+
+def all_of(bits):
+    """AND of 1-bit values."""
+    result = bits[0]
+    for b in bits[1:]:
+        result = result & b
+    return result

@@ -1,0 +1,48 @@
+"""Thresholding unit: keeps the local maxima whose score is above a run-time threshold."""
+
+from amaranth.hdl import Module, Signal, unsigned
+from amaranth.lib import data, wiring
+from amaranth.lib.wiring import In, Out
+
+from .. import fixedpoint as fx
+from .framing import framed_stream, register
+
+__all__ = ["ThresholdingUnit", "THRESHOLD"]
+
+#: Shape of the threshold port: scores above 2**31 − 1 cannot occur (fixedpoint.SCORE).
+THRESHOLD = unsigned(31)
+
+
+class ThresholdingUnit(wiring.Component):
+    """``mask = is_max & (score > threshold)``; strict, so threshold 0 keeps every positive
+    local maximum.
+
+    Attributes
+    ----------
+    i : In(framed(NonMaxSuppression.output_layout))
+    threshold : In(unsigned(31))
+        Compared with every pixel as it passes; the detector holds it constant per frame.
+    o : Out(framed({score: s32, mask: 1, taps}))
+    """
+
+    def __init__(self, input_layout):
+        self.output_layout = data.StructLayout({
+            "score": fx.SCORE, "mask": 1, "taps": dict(input_layout)["taps"].shape,
+        })
+        super().__init__({
+            "i": In(framed_stream(input_layout)),
+            "threshold": In(THRESHOLD),
+            "o": Out(framed_stream(self.output_layout)),
+        })
+
+    def elaborate(self, platform):
+        m = Module()
+        v = self.i.payload.value
+        out = Signal(self.output_layout)
+        m.d.comb += [
+            out.score.eq(v.score),
+            out.mask.eq(v.is_max & (v.score > self.threshold)),
+            out.taps.eq(v.taps),
+        ]
+        register(m, self.i, self.o, out)
+        return m
