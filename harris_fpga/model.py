@@ -9,13 +9,14 @@ import numpy as np
 from . import fixedpoint as fx
 from .config import HarrisConfig
 
-__all__ = ["STAGES", "harris_stages", "corners_from_stages"]
+__all__ = ["STAGES", "harris_stages", "corners_from_stages", "sobel", "smooth", "response",
+           "local_max"]
 
 #: Stage names, in pipeline order.
 STAGES = ("gray", "ix", "iy", "ixx", "iyy", "ixy", "gxx", "gyy", "gxy", "score", "mask")
 
 
-def _sobel(gray):
+def sobel(gray):
     """Sobel Ix, Iy as correlations with zero padding (scipy.ndimage.sobel, mode='constant')."""
     p = np.pad(gray.astype(np.int64), 1)
     dx = p[:, 2:] - p[:, :-2]
@@ -35,7 +36,7 @@ def _binomial_sum(x, size):
     return sum(wi * v[:, i:i + wd] for i, wi in enumerate(w))
 
 
-def _local_max(score):
+def local_max(score):
     """3×3 non-maximum suppression with a raster-order tie rule.
 
     A pixel beats the four neighbours before it in raster order strictly and ties with the four
@@ -56,6 +57,17 @@ def _local_max(score):
     return keep
 
 
+def smooth(product, size):
+    """A product's binomial window sum, floor-shifted to a weighted mean / 32 (g_shift)."""
+    return _binomial_sum(product, size) >> fx.g_shift(size)
+
+
+def response(gxx, gyy, gxy, config):
+    """The Harris score ``det − ((k_num·trace²) >> k_shift)``."""
+    trace = gxx + gyy
+    return gxx * gyy - gxy * gxy - ((config.k_num * trace * trace) >> config.k_shift)
+
+
 def harris_stages(gray, config=HarrisConfig()):
     """Run every stage of the pipeline on an image.
 
@@ -74,13 +86,11 @@ def harris_stages(gray, config=HarrisConfig()):
     gray = np.asarray(gray)
     if gray.ndim != 2 or gray.dtype != np.uint8:
         raise ValueError(f"gray must be a 2-D uint8 array, not {gray.dtype} of shape {gray.shape}")
-    ix, iy = _sobel(gray)
+    ix, iy = sobel(gray)
     ixx, iyy, ixy = ix * ix, iy * iy, ix * iy
-    shift = fx.g_shift(config.gaussian)
-    gxx, gyy, gxy = (_binomial_sum(p, config.gaussian) >> shift for p in (ixx, iyy, ixy))
-    trace = gxx + gyy
-    score = gxx * gyy - gxy * gxy - ((config.k_num * trace * trace) >> config.k_shift)
-    mask = (_local_max(score) & (score > config.threshold)).astype(np.int64)
+    gxx, gyy, gxy = (smooth(p, config.gaussian) for p in (ixx, iyy, ixy))
+    score = response(gxx, gyy, gxy, config)
+    mask = (local_max(score) & (score > config.threshold)).astype(np.int64)
     return dict(gray=gray.astype(np.int64), ix=ix, iy=iy, ixx=ixx, iyy=iyy, ixy=ixy,
                 gxx=gxx, gyy=gyy, gxy=gxy, score=score, mask=mask)
 

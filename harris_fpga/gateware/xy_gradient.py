@@ -47,7 +47,7 @@ class XYGradient(wiring.Component):
     def elaborate(self, platform):
         m = Module()
         win = self.i.payload.value.win
-        p = lambda row, col: win[col].col[row].as_signed()
+        p = lambda row, col: win[col].col[row]
         out = Signal(self.output_layout)
         for k in range(self._rows):
             y = k + 1

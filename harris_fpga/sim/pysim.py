@@ -105,38 +105,45 @@ def run_pysim_frames(frames, config=HarrisConfig(), *, stall=0.0, seed=0, progre
         fin = fout_p = fout_c = 0          # frame being fed, and being collected per output
         pos = 0
         presenting = False
+        ready = None
+        valid = False
         i_payload = Value.cast(dut.i.payload)
         p_payload = Value.cast(dut.pixels.payload)
         c_payload = Value.cast(dut.corners.payload)
         while fout_p < len(outputs) or fout_c < len(outputs):
             bubble, hold_p, hold_c = rng.random(3) < stall if stall else (False, False, False)
-            if not presenting and fin < len(inputs) and not bubble:
-                words, thr = inputs[fin]
-                ctx.set(i_payload, words[pos])
-                ctx.set(dut.threshold, thr)
-                ctx.set(dut.i.valid, 1)
-                presenting = True
-            ctx.set(dut.pixels.ready, not hold_p)
-            ctx.set(dut.corners.ready, not hold_c)
-            _, _, i_ok, p_ok, pw, c_ok, cw = await ctx.tick().sample(
-                dut.i.valid & dut.i.ready, dut.pixels.valid & dut.pixels.ready, p_payload,
-                dut.corners.valid & dut.corners.ready, c_payload)
-            if i_ok:
+            if not presenting:
+                if fin < len(inputs) and not bubble:
+                    words, thr = inputs[fin]
+                    ctx.set(i_payload, words[pos])
+                    if pos == 0:
+                        ctx.set(dut.threshold, thr)
+                    presenting = True
+                if valid != presenting:
+                    ctx.set(dut.i.valid, presenting)
+                    valid = presenting
+            if ready != (hold_p, hold_c):
+                ready = (hold_p, hold_c)
+                ctx.set(dut.pixels.ready, not hold_p)
+                ctx.set(dut.corners.ready, not hold_c)
+            _, _, iv, ir, pv, pr, pw, cv, cr, cw = await ctx.tick().sample(
+                dut.i.valid, dut.i.ready, dut.pixels.valid, dut.pixels.ready, p_payload,
+                dut.corners.valid, dut.corners.ready, c_payload)
+            if iv and ir:
                 if pos == 0:
                     outputs[fin].first_in = cycle
                 pos += 1
                 presenting = False
-                ctx.set(dut.i.valid, 0)
                 if pos == len(inputs[fin][0]):
                     fin, pos = fin + 1, 0
-            if p_ok:
+            if pv and pr:
                 frame = outputs[fout_p]
                 if frame.add_pixel(pw, cycle, layout) and progress is not None:
                     progress(fout_p, frame.rows_done,
                              frame.result(time.perf_counter() - start))
                 if frame.pixels_done:
                     fout_p += 1
-            if c_ok:
+            if cv and cr:
                 frame = outputs[fout_c]
                 frame.add_corner(cw, cycle)
                 if frame.corners_done:

@@ -1,0 +1,58 @@
+import numpy as np
+import pytest
+
+from harris_fpga import fixedpoint as fx, model
+from harris_fpga.gateware.gaussian import Gaussian
+from harris_fpga.gateware.square import Square
+from harris_fpga.gateware.xy_gradient import XYGradient
+from tests.streams import run_unit
+
+
+def column_payloads(products, size):
+    """Per pixel, the column of ``size`` products centred on it, as Square delivers it."""
+    r = size // 2
+    h, w = products["ixx"].shape
+    pad = {k: np.pad(v, ((r, r), (0, 0))) for k, v in products.items()}
+    out = []
+    for y in range(h):
+        for x in range(w):
+            value = {k: pad[k][y:y + size, x].tolist() for k in products}
+            value["taps"] = {"gray": 0, "ix": 0, "iy": 0}
+            out.append({"value": value, "eol": x == w - 1, "eof": x == w - 1 and y == h - 1})
+    return out
+
+
+def product_images():
+    rng = np.random.default_rng(5)
+    m = fx.SQUARE_MAX
+    yield "lower", {k: np.zeros((4, 6), np.int64) for k in ("ixx", "iyy", "ixy")}
+    yield "upper", {"ixx": np.full((5, 6), m), "iyy": np.full((5, 6), m),
+                    "ixy": np.full((5, 6), -m)}
+    yield "upper+", {"ixx": np.full((3, 7), m), "iyy": np.full((3, 7), m),
+                     "ixy": np.full((3, 7), m)}
+    ix, iy = rng.integers(-1020, 1021, (2, 6, 8))
+    yield "intermediate", {"ixx": ix * ix, "iyy": iy * iy, "ixy": ix * iy}
+
+
+@pytest.mark.parametrize("size", [3, 5])
+@pytest.mark.parametrize("name,products", list(product_images()))
+def test_against_model(size, name, products):
+    layout = Square(XYGradient(rows=size, taps=True).output_layout, rows=size,
+                    taps=True).output_layout
+    dut = Gaussian(layout, size=size, taps=True)
+    payloads = column_payloads(products, size)
+    out = run_unit(dut, payloads, len(payloads), stall=0.25)
+    h, w = products["ixx"].shape
+    for key in ("ixx", "iyy", "ixy"):
+        want = model.smooth(products[key], size)
+        got = np.array([getattr(o.value, "g" + key[1:]) for o in out]).reshape(h, w)
+        np.testing.assert_array_equal(got, want)
+        taps = np.array([getattr(o.value.taps, key) for o in out]).reshape(h, w)
+        np.testing.assert_array_equal(taps, products[key])
+    if name == "upper":          # the centre of a 5×6 frame sees a full window
+        assert max(o.value.gxx for o in out) == fx.G_DIAG_MAX
+
+
+def test_init_wrong_size():
+    with pytest.raises(ValueError, match="Gaussian size must be 3 or 5"):
+        Gaussian(Square(XYGradient(rows=7).output_layout, rows=7).output_layout, size=7)

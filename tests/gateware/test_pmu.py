@@ -1,0 +1,49 @@
+import numpy as np
+import pytest
+from amaranth.hdl import unsigned
+
+from harris_fpga.gateware.pmu import PixelManagementUnit
+from tests.streams import frame_payloads, run_unit
+
+
+def expected_windows(img, cols):
+    r = cols // 2
+    padded = np.pad(img, ((0, 0), (r, r)))
+    ok = np.pad(np.ones_like(img), ((0, 0), (r, r)))
+    h, w = img.shape
+    return [(padded[y, x:x + cols].tolist(), ok[y, x:x + cols].tolist())
+            for y in range(h) for x in range(w)]
+
+
+def run_and_check(frames, cols, stall=0.0, seed=0):
+    dut = PixelManagementUnit(unsigned(8), cols=cols)
+    payloads = [p for f in frames for p in frame_payloads(f.tolist())]
+    out = run_unit(dut, payloads, len(payloads), stall=stall, seed=seed)
+    want = [wv for f in frames for wv in expected_windows(f, cols)]
+    assert len(out) == len(want)
+    for got, (win, ok), mark in zip(out, want, payloads):
+        assert [got.value.win[j] for j in range(cols)] == win
+        assert [(got.value.col_ok >> j) & 1 for j in range(cols)] == ok
+        assert (got.eol, got.eof) == (mark["eol"], mark["eof"])
+
+
+@pytest.mark.parametrize("cols", [3, 5])
+def test_random_frame(cols):
+    run_and_check([np.random.default_rng(cols).integers(0, 256, (4, 9))], cols)
+
+
+@pytest.mark.parametrize("shape", [(1, 1), (3, 1), (1, 2), (2, 3)])
+def test_lines_narrower_than_the_window(shape):
+    run_and_check([np.arange(1, 1 + shape[0] * shape[1]).reshape(shape)], 5)
+
+
+def test_frames_back_to_back_with_stalls():
+    rng = np.random.default_rng(1)
+    run_and_check([rng.integers(0, 256, (3, 6)), rng.integers(0, 256, (4, 2))], 5,
+                  stall=0.5, seed=9)
+
+
+@pytest.mark.parametrize("cols", [1, 2, 4])
+def test_init_wrong_cols(cols):
+    with pytest.raises(ValueError, match="Column count must be an odd integer"):
+        PixelManagementUnit(unsigned(8), cols=cols)

@@ -1,0 +1,62 @@
+import numpy as np
+import pytest
+from amaranth.hdl import unsigned
+
+from harris_fpga.gateware.stream_buffer import StreamBuffer
+from tests.streams import frame_payloads, run_unit
+
+
+def expected_columns(img, rows):
+    """Per pixel, the column of ``rows`` values centred on it, zero outside the frame."""
+    r = rows // 2
+    h, w = img.shape
+    padded = np.pad(img, ((r, r), (0, 0)))
+    ok = np.pad(np.ones_like(img), ((r, r), (0, 0)))
+    return [(padded[y:y + rows, x].tolist(), ok[y:y + rows, x].tolist())
+            for y in range(h) for x in range(w)]
+
+
+def run_frames(frames, rows, max_width, stall=0.0, seed=0):
+    dut = StreamBuffer(unsigned(8), rows=rows, max_width=max_width)
+    payloads = [p for f in frames for p in frame_payloads(f.tolist())]
+    return run_unit(dut, payloads, len(payloads), stall=stall, seed=seed)
+
+
+def check(out, frames, rows):
+    want = [c for f in frames for c in expected_columns(f, rows)]
+    marks = [p for f in frames for p in frame_payloads(f.tolist())]
+    assert len(out) == len(want)
+    for got, (col, ok), mark in zip(out, want, marks):
+        assert [got.value.col[k] for k in range(rows)] == col
+        assert [(got.value.row_ok >> k) & 1 for k in range(rows)] == ok
+        assert (got.eol, got.eof) == (mark["eol"], mark["eof"])
+
+
+@pytest.mark.parametrize("rows", [3, 5, 7])
+def test_random_frame(rows):
+    img = np.random.default_rng(rows).integers(0, 256, (6, 8))
+    check(run_frames([img], rows, 8), [img], rows)
+
+
+@pytest.mark.parametrize("shape", [(1, 1), (1, 6), (5, 1), (2, 8)])
+def test_lower_and_upper_sizes(shape):
+    # A single pixel, one line, one column, and a full-width frame shorter than the window.
+    img = np.full(shape, 255)
+    check(run_frames([img], 5, 8), [img], 5)
+
+
+def test_frames_of_different_sizes_back_to_back_with_stalls():
+    rng = np.random.default_rng(7)
+    frames = [rng.integers(0, 256, (4, 8)), rng.integers(0, 256, (7, 3)), np.zeros((2, 5), int)]
+    check(run_frames(frames, 5, 8, stall=0.4, seed=3), frames, 5)
+
+
+@pytest.mark.parametrize("rows", [1, 2, 4, "3"])
+def test_init_wrong_rows(rows):
+    with pytest.raises(ValueError, match="Row count must be an odd integer"):
+        StreamBuffer(unsigned(8), rows=rows, max_width=8)
+
+
+def test_init_wrong_max_width():
+    with pytest.raises(ValueError, match="Maximum width must be a positive integer"):
+        StreamBuffer(unsigned(8), rows=3, max_width=0)
