@@ -67,7 +67,11 @@ def g_shift(size):
 
 
 def score_bounds(config):
-    """Exact (min, max) of the score over all inputs, from the g ranges above."""
-    lo = -(G_CROSS_MIN ** 2) - ((config.k_num * (2 * G_DIAG_MAX) ** 2) >> config.k_shift)
-    hi = G_DIAG_MAX ** 2
+    """Exact (min, max) of the score over the g ranges above.
+
+    For k < 1/4, ``ac − k(a + c)²`` grows with both a and c, so the maximum is at
+    a = c = max, b = 0; the minimum is at c = 0, a = max, b = min.
+    """
+    lo = -(G_CROSS_MIN ** 2) - ((config.k_num * G_DIAG_MAX ** 2) >> config.k_shift)
+    hi = G_DIAG_MAX ** 2 - ((config.k_num * (2 * G_DIAG_MAX) ** 2) >> config.k_shift)
     return lo, hi

@@ -1,0 +1,26 @@
+import numpy as np
+from amaranth.lib import data
+
+from harris_fpga import fixedpoint as fx
+from harris_fpga.gateware.corner_stream import CornerStream
+from tests.streams import frame_payloads, run_unit
+
+LAYOUT = data.StructLayout({"score": fx.SCORE, "mask": 1, "taps": data.StructLayout({})})
+
+
+def test_records_of_two_frames_under_back_pressure():
+    rng = np.random.default_rng(6)
+    frames = [rng.random((5, 7)) < 0.2, np.zeros((2, 3), bool), np.ones((1, 2), bool)]
+    payloads, want = [], []
+    for mask in frames:
+        scores = rng.integers(-100, 100, mask.shape)
+        payloads += frame_payloads([[{"score": int(s), "mask": int(m)} for s, m in zip(sr, mr)]
+                                    for sr, mr in zip(scores, mask)])
+        h, w = mask.shape
+        for y, x in zip(*np.nonzero(mask)):
+            want.append((x, y, scores[y, x], 1, int(y == h - 1 and x == w - 1)))
+        if not mask[-1, -1]:
+            want.append((w - 1, h - 1, scores[-1, -1], 0, 1))
+    dut = CornerStream(LAYOUT)
+    out = run_unit(dut, payloads, len(want), stall=0.4)
+    assert [(o.x, o.y, o.score, o.corner, o.eof) for o in out] == want

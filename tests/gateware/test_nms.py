@@ -1,0 +1,42 @@
+import numpy as np
+import pytest
+from amaranth.lib import data
+
+from harris_fpga import fixedpoint as fx, model
+from harris_fpga.gateware.nms import NonMaxSuppression
+from tests.streams import frame_payloads, run_unit
+
+LAYOUT = data.StructLayout({"score": fx.SCORE, "taps": data.StructLayout({})})
+
+
+def run(scores, stall=0.0):
+    dut = NonMaxSuppression(LAYOUT, max_width=16)
+    payloads = frame_payloads([[{"score": int(s)} for s in row] for row in scores])
+    out = run_unit(dut, payloads, len(payloads), stall=stall)
+    h, w = scores.shape
+    got = np.array([o.value.is_max for o in out]).reshape(h, w)
+    assert [o.value.score for o in out] == scores.ravel().tolist()
+    return got
+
+
+def frames():
+    rng = np.random.default_rng(4)
+    lo, hi = -2 ** 31, 2 ** 31 - 1
+    yield "lower", np.full((4, 5), lo)
+    yield "upper", np.full((4, 5), hi)
+    yield "plateau", np.array([[5, 5, 5, 1], [5, 5, 0, 1], [0, 0, 0, 9]])
+    yield "extremes", np.array([[lo, hi, lo], [hi, lo, hi], [lo, hi, lo]])
+    yield "single", np.array([[7]])
+    yield "column", np.array([[1], [3], [3], [2]])
+    yield "ties", rng.integers(-2, 3, (6, 9))
+    yield "random", rng.integers(lo, hi, (7, 11), endpoint=True)
+
+
+@pytest.mark.parametrize("name,scores", list(frames()))
+def test_against_model(name, scores):
+    np.testing.assert_array_equal(run(scores, stall=0.3), model.local_max(scores))
+
+
+def test_tie_keeps_the_first_in_raster_order():
+    got = run(np.array([[0, 0, 0, 0], [0, 4, 4, 0], [0, 0, 0, 0]]))
+    assert got[1, 1] == 1 and got[1, 2] == 0
