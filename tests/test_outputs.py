@@ -1,0 +1,148 @@
+"""The output files: their contents, and all-or-nothing replacement of an earlier run's."""
+
+import csv
+import json
+import os
+import stat
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from harris_fpga import outputs
+from harris_fpga.config import HarrisConfig
+from harris_fpga.image import default_image_path, load_gray
+from harris_fpga.model import STAGES, corners_from_stages, harris_stages
+from harris_fpga.outputs import OUTPUT_FILES, config_dict, make_report, overlay_image, write_outputs
+from harris_fpga.sim.result import SimResult
+
+CONFIG = HarrisConfig(max_width=48, gaussian=3, threshold=1000)
+
+
+@pytest.fixture(scope="module")
+def gray():
+    return load_gray(default_image_path())[60:92, 120:168]
+
+
+@pytest.fixture(scope="module")
+def result(gray):
+    """The golden model's frame packaged as the hardware returns it (one pixel per cycle)."""
+    stages = harris_stages(gray, CONFIG)
+    h, w = gray.shape
+    latency = 2 * w + 9
+    pixel_cycles = np.arange(h * w, dtype=np.int64).reshape(h, w) + latency
+    corners = corners_from_stages(stages)
+    return SimResult(stages=stages, corners=corners, cycles=h * w + latency,
+                     pixel_cycles=pixel_cycles,
+                     corner_cycles=pixel_cycles[corners[:, 1], corners[:, 0]], backend="pysim")
+
+
+REFERENCE = dict(precision=0.9, recall=0.8, f1=0.847, n=41)
+
+
+def _report(result):
+    return make_report(result=result, config=CONFIG, bit_exact=True, reference=REFERENCE,
+                       wall_s=1.25)
+
+
+@pytest.mark.parametrize("config", [HarrisConfig(), CONFIG,
+                                    HarrisConfig(max_width=7, k="1/16", threshold=5)])
+def test_config_round_trips_through_json(config):
+    d = json.loads(json.dumps(config_dict(config)))
+    assert HarrisConfig(**d) == config
+    assert isinstance(d["k"], str)
+
+
+def test_config_dict_k_is_exact_fraction():
+    assert config_dict(HarrisConfig())["k"] == "13/256"
+
+
+def test_config_dict_wrong_type():
+    with pytest.raises(TypeError, match="HarrisConfig"):
+        config_dict(dict(max_width=4))
+
+
+def test_report(result):
+    report = _report(result)
+    h, w = result.stages["gray"].shape
+    assert report == dict(
+        width=w, height=h, backend="pysim", config=config_dict(CONFIG),
+        cycles=result.cycles, pixels=h * w, cycles_per_pixel=result.cycles / (h * w),
+        corners=len(result.corners), bit_exact=True, reference=REFERENCE, wall_s=1.25)
+    json.dumps(report)
+
+
+def test_files(tmp_path, gray, result):
+    written = write_outputs(tmp_path / "out", gray=gray, result=result, report=_report(result))
+    out = tmp_path / "out"
+    assert sorted(os.listdir(out)) == sorted(OUTPUT_FILES)
+    assert written == [str(out / name) for name in OUTPUT_FILES]
+
+    with open(out / "corners.csv", newline="") as f:
+        rows = list(csv.reader(f))
+    assert rows[0] == ["x", "y", "score"]
+    np.testing.assert_array_equal(np.array(rows[1:], dtype=np.int64), result.corners)
+    assert len(result.corners) > 5
+
+    with np.load(out / "stages.npz") as npz:
+        assert sorted(npz.files) == sorted(STAGES)
+        for name in STAGES:
+            np.testing.assert_array_equal(npz[name], result.stages[name])
+
+    assert json.loads((out / "report.json").read_text()) == _report(result)
+
+    overlay = np.asarray(Image.open(out / "overlay.png"))
+    assert overlay.shape == gray.shape + (3,)
+    np.testing.assert_array_equal(overlay, np.asarray(overlay_image(gray, result.corners)))
+
+    # Plain files for the user, not mkstemp's private ones.
+    for name in OUTPUT_FILES:
+        assert stat.S_IMODE(os.stat(out / name).st_mode) & 0o044
+
+
+def test_overlay_marks_every_corner(gray, result):
+    overlay = np.asarray(overlay_image(gray, result.corners)).astype(int)
+    red = (overlay[..., 0] > 200) & (overlay[..., 1] < 90) & (overlay[..., 2] < 90)
+    for x, y, _ in result.corners:
+        assert red[max(0, y - 2):y + 3, max(0, x - 2):x + 3].any(), (x, y)
+    # Away from corners the image is the input, in gray.
+    ys, xs = np.nonzero(~red)
+    np.testing.assert_array_equal(overlay[ys, xs, 0], gray[ys, xs])
+
+
+def _snapshot(directory):
+    return {name: (directory / name).read_bytes() for name in sorted(os.listdir(directory))}
+
+
+def test_failed_write_keeps_earlier_outputs(tmp_path, gray, result, monkeypatch):
+    out = tmp_path / "out"
+    write_outputs(out, gray=gray, result=result, report=_report(result))
+    before = _snapshot(out)
+
+    real = outputs._write_temp
+    calls = []
+
+    def fail_on_third(directory, name, payload):
+        calls.append(name)
+        if len(calls) == 3:
+            raise OSError(28, "No space left on device")
+        return real(directory, name, payload)
+
+    monkeypatch.setattr(outputs, "_write_temp", fail_on_third)
+    other = HarrisConfig(max_width=48, gaussian=5)
+    stages = harris_stages(gray, other)
+    changed = SimResult(stages=stages, corners=corners_from_stages(stages), cycles=1,
+                        pixel_cycles=result.pixel_cycles, corner_cycles=np.zeros(0, np.int64),
+                        backend="verilator")
+    with pytest.raises(OSError, match="No space"):
+        write_outputs(out, gray=gray, result=changed, report=_report(changed))
+    assert _snapshot(out) == before          # no temporary files left, nothing replaced
+
+
+def test_encoding_error_writes_nothing(tmp_path, gray, result):
+    broken = SimResult(stages=result.stages, corners=np.zeros((2, 2)), cycles=1,
+                       pixel_cycles=result.pixel_cycles, corner_cycles=np.zeros(0, np.int64),
+                       backend="pysim")
+    with pytest.raises(ValueError):
+        write_outputs(tmp_path / "out", gray=gray, result=broken, report=_report(result))
+    assert not (tmp_path / "out").exists()
