@@ -1,0 +1,46 @@
+"""Test images: crops of scikit-image's bundled photos and the extreme cases."""
+
+import numpy as np
+import skimage.data
+from PIL import Image
+
+PHOTOS = ("camera", "astronaut", "coffee")
+
+
+def photo(name):
+    """A bundled photo as 8-bit gray (Pillow's luma for colour ones)."""
+    img = getattr(skimage.data, name)()
+    return np.asarray(Image.fromarray(img).convert("L")) if img.ndim == 3 else img
+
+
+def crop(name, h, w, y=None, x=None):
+    """An h×w crop from a textured part of a photo."""
+    img = photo(name)
+    y = img.shape[0] // 3 if y is None else y
+    x = img.shape[1] // 3 if x is None else x
+    return np.ascontiguousarray(img[y:y + h, x:x + w])
+
+
+def extremes(h, w):
+    """The worst cases for every width: flat black and white, a 1-pixel 0/255 checkerboard, a
+    single bright pixel, a hard step edge and uniform noise."""
+    yy, xx = np.mgrid[:h, :w]
+    point = np.zeros((h, w), np.uint8)
+    point[h // 2, w // 2] = 255
+    return {
+        "black": np.zeros((h, w), np.uint8),
+        "white": np.full((h, w), 255, np.uint8),
+        "checkerboard": ((yy + xx) % 2 * 255).astype(np.uint8),
+        "point": point,
+        "step": np.where((xx >= w // 2) & (yy >= h // 2), 255, 0).astype(np.uint8),
+        "noise": np.random.default_rng(0).integers(0, 256, (h, w), dtype=np.uint8),
+    }
+
+
+def assert_bit_exact(result, gray, config):
+    """Every stage and the corner stream of a SimResult equal the golden model's."""
+    from harris_fpga.model import STAGES, corners_from_stages, harris_stages
+    want = harris_stages(gray, config)
+    for name in STAGES:
+        np.testing.assert_array_equal(result.stages[name], want[name], err_msg=name)
+    np.testing.assert_array_equal(result.corners, corners_from_stages(want))
