@@ -19,7 +19,8 @@ class HarrisConfig:
         Size of the binomial window: 3 ([1 2 1]/4 per axis) or 5 ([1 4 6 4 1]/16 per axis).
     k : Fraction or float or str
         Harris sensitivity. It must be an exact dyadic fraction (``n / 2**b``) in (0, 1/4), so
-        that ``k·trace²`` is a shift-and-add in the gateware. Stored as a ``Fraction``.
+        that ``k·trace²`` is a shift-and-add in the gateware; the denominator is at most 2**16
+        (like the Q16.16 of commercial cores). Stored as a ``Fraction``.
     threshold : int
         Run-time corner threshold in score units: a corner needs ``score > threshold``.
         0 keeps every positive local maximum.
@@ -44,8 +45,10 @@ class HarrisConfig:
             k = Fraction(self.k)
         except (TypeError, ValueError):
             raise ValueError(f"k must be a number, not {self.k!r}") from None
-        if not 0 < k < Fraction(1, 4) or k.denominator & (k.denominator - 1):
-            raise ValueError(f"k must be a dyadic fraction n/2**b in (0, 1/4), not {self.k!r}")
+        if (not 0 < k < Fraction(1, 4) or k.denominator & (k.denominator - 1)
+                or k.denominator > 2 ** 16):
+            raise ValueError(f"k must be a dyadic fraction n/2**b with b <= 16 in (0, 1/4), "
+                             f"such as 13/256, not {self.k!r}")
         object.__setattr__(self, "k", k)
         if (not isinstance(self.threshold, int) or isinstance(self.threshold, bool)
                 or not 0 <= self.threshold < 2 ** 31):
