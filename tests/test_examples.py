@@ -11,7 +11,7 @@ EXAMPLES = Path(__file__).parent.parent / "examples"
 
 def test_instantiate_example_counts_the_pattern_corners(tmp_path):
     yy, xx = np.mgrid[:24, :32]
-    pattern = (((xx >> 3) ^ (yy >> 3)) & 1 * 255).astype(np.uint8) * 255
+    pattern = ((((xx >> 3) ^ (yy >> 3)) & 1) * 255).astype(np.uint8)
     want = int(harris_stages(pattern)["mask"].sum())
     run = subprocess.run([sys.executable, str(EXAMPLES / "instantiate.py"), str(tmp_path)],
                          capture_output=True, text=True, check=True)
