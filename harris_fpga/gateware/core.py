@@ -1,6 +1,6 @@
 """The Harris detector: every stage joined into one streaming pipeline."""
 
-from amaranth.hdl import Module, Signal
+from amaranth.hdl import Cat, Module, Signal
 from amaranth.lib import stream, wiring
 from amaranth.lib.wiring import In, Out
 
@@ -132,11 +132,8 @@ class HarrisDetector(wiring.Component):
         m.d.comb += [
             self.pixels.valid.eq(tapped.valid),
             tapped.ready.eq(self.pixels.ready),
-            self.pixels.payload.score.eq(v.score),
-            self.pixels.payload.mask.eq(v.mask),
-            self.pixels.payload.eol.eq(tapped.payload.eol),
-            self.pixels.payload.eof.eq(tapped.payload.eof),
+            # tap_layout() lists the stages in pipeline order, then score, mask and framing.
+            self.pixels.payload.eq(Cat(v.taps, v.score, v.mask, tapped.payload.eol,
+                                       tapped.payload.eof)),
         ]
-        for name in ("gray", "ix", "iy", "ixx", "iyy", "ixy", "gxx", "gyy", "gxy"):
-            m.d.comb += getattr(self.pixels.payload, name).eq(getattr(v.taps, name))
         return m

@@ -1,6 +1,6 @@
 """Gaussian: the binomial window over the three gradient products, as two separable passes."""
 
-from amaranth.hdl import Module, Signal
+from amaranth.hdl import Cat, Module, Signal
 from amaranth.lib import data, stream, wiring
 from amaranth.lib.wiring import In, Out
 
@@ -63,10 +63,7 @@ class Gaussian(wiring.Component):
             terms = [const_mul(getattr(v, name)[k], w) for k, w in enumerate(weights)]
             m.d.comb += getattr(vsum, "v" + name[1:]).eq(sum(terms[1:], terms[0]))
         if self._taps:
-            for name in ("gray", "ix", "iy"):
-                m.d.comb += getattr(vsum.taps, name).eq(getattr(v.taps, name))
-            for name in _PRODUCTS:
-                m.d.comb += getattr(vsum.taps, name).eq(getattr(v, name)[centre])
+            m.d.comb += vsum.taps.eq(Cat(v.taps, v.ixx[centre], v.iyy[centre], v.ixy[centre]))
         register(m, self.i, column, vsum)
 
         # Horizontal pass.

@@ -1,6 +1,6 @@
 """Harris extractor: the corner response from the three smoothed products."""
 
-from amaranth.hdl import Module, Signal
+from amaranth.hdl import Cat, Module, Signal
 from amaranth.lib import data, stream, wiring
 from amaranth.lib.wiring import In, Out
 
@@ -58,10 +58,8 @@ class HarrisExtractor(wiring.Component):
             p.trace.eq(v.gxx + v.gyy),
         ]
         if self._taps:
-            for name in _TAPS:
-                m.d.comb += getattr(p.taps, name).eq(getattr(v.taps, name))
-            for name in ("gxx", "gyy", "gxy"):
-                m.d.comb += getattr(p.taps, name).eq(getattr(v, name))
+            # Whole-struct copies (fields in layout order) keep the simulator fast.
+            m.d.comb += p.taps.eq(Cat(v.taps, v.gxx, v.gyy, v.gxy))
         register(m, self.i, products, p)
 
         terms = stream.Signature(framed(self._terms_layout)).create()

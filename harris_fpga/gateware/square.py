@@ -1,6 +1,6 @@
 """Square: the gradient products Ix², Iy² and Ix·Iy of a column of gradients."""
 
-from amaranth.hdl import Module, Signal, Mux
+from amaranth.hdl import Cat, Module, Signal, Mux
 from amaranth.lib import data, wiring
 from amaranth.lib.wiring import In, Out
 
@@ -48,10 +48,6 @@ class Square(wiring.Component):
             ]
         if self._taps:
             c = self._rows // 2
-            m.d.comb += [
-                out.taps.gray.eq(v.taps.gray),
-                out.taps.ix.eq(v.ix[c]),
-                out.taps.iy.eq(v.iy[c]),
-            ]
+            m.d.comb += out.taps.eq(Cat(v.taps, v.ix[c], v.iy[c]))
         register(m, self.i, self.o, out)
         return m
