@@ -59,8 +59,9 @@ def test_frames_of_different_sizes_and_thresholds_back_to_back():
     np.testing.assert_array_equal(results[0].corners, results[2].corners)
 
 
-def test_one_pixel_per_clock_and_latency():
-    cfg = CONFIGS[0]
+@pytest.mark.parametrize("config", CONFIGS, ids=["g5", "g3"])
+def test_one_pixel_per_clock_and_latency(config):
+    cfg = config
     gray = crop("camera", 16, 32)
     result = simulate(gray, cfg)
     h, w = gray.shape
