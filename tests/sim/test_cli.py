@@ -1,0 +1,248 @@
+"""``python -m harris_fpga.sim``: end to end on real photos, and every kind of bad input.
+
+pysim runs on small crops (a few seconds each); the Verilator run on the full bundled frame is
+marked slow (its first run compiles the model).
+"""
+
+import csv
+import json
+import os
+import struct
+import subprocess
+import sys
+import zlib
+
+import numpy as np
+import pytest
+import rerun as rr
+from PIL import Image
+
+import harris_fpga.sim.__main__ as cli
+from harris_fpga.config import HarrisConfig
+from harris_fpga.image import default_image_path, load_gray
+from harris_fpga.model import STAGES, corners_from_stages, harris_stages
+from harris_fpga.reference import agreement, skimage_corners, strongest
+
+EARLIER = {"corners.csv": b"x,y,score\n1,2,3\n", "report.json": b"{}\n"}
+
+
+def run(argv, capsys):
+    """Run the CLI in this process: (exit status, stdout, stderr)."""
+    try:
+        code = cli.main([str(a) for a in argv])
+    except SystemExit as e:          # argparse's own exits (--help, usage errors)
+        code = e.code
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def _no_display(monkeypatch):
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+
+
+@pytest.fixture
+def crop_png(tmp_path):
+    """A 40×30 crop of the bundled photo (eye and hair), saved losslessly."""
+    path = tmp_path / "crop.png"
+    Image.fromarray(load_gray(default_image_path())[30:60, 120:160]).save(path)
+    return path
+
+
+def check_outputs(out, image, config, backend):
+    """Every output file against the golden model and scikit-image."""
+    gray = load_gray(image)
+    want = harris_stages(gray, config)
+    want_corners = corners_from_stages(want)
+    with np.load(out / "stages.npz") as npz:
+        assert sorted(npz.files) == sorted(STAGES)
+        for name in STAGES:
+            np.testing.assert_array_equal(npz[name], want[name], err_msg=name)
+    with open(out / "corners.csv", newline="") as f:
+        rows = list(csv.reader(f))
+    assert rows[0] == ["x", "y", "score"]
+    np.testing.assert_array_equal(np.array(rows[1:], dtype=np.int64).reshape(-1, 3), want_corners)
+    report = json.loads((out / "report.json").read_text())
+    h, w = gray.shape
+    assert HarrisConfig(**report["config"]) == config
+    assert (report["width"], report["height"], report["pixels"]) == (w, h, w * h)
+    assert report["backend"] == backend and report["bit_exact"] is True
+    assert report["corners"] == len(want_corners)
+    assert report["cycles"] >= w * h
+    assert report["cycles_per_pixel"] == pytest.approx(report["cycles"] / (w * h))
+    assert report["wall_s"] > 0
+    assert report["reference"] == pytest.approx(
+        agreement(strongest(want_corners), skimage_corners(gray, config)))
+    assert Image.open(out / "overlay.png").size == (w, h)
+    return report
+
+
+def test_pysim_on_a_crop_with_recording(tmp_path, crop_png, capsys, monkeypatch):
+    _no_display(monkeypatch)
+    out, rrd = tmp_path / "out", tmp_path / "run.rrd"
+    code, stdout, stderr = run([crop_png, "--out", out, "--save-rrd", rrd], capsys)
+    assert code == 0, stderr
+    check_outputs(out, crop_png, HarrisConfig(max_width=40), "pysim")
+    assert "bit exact against the golden model: yes" in stdout
+    assert "no display" in stderr and "--viewer web" in stderr      # the headless hint
+    assert "px/s" in stderr                                          # the progress bar
+
+    entities = set(rr.chunk.RrdReader(rrd).store().schema().entity_paths())
+    assert {f"/stages/{name}" for name in STAGES} <= entities
+    assert {"/input/image", "/input/corners", "/input/skimage", "/agreement"} <= entities
+
+
+def test_pysim_options(tmp_path, capsys, monkeypatch):
+    _no_display(monkeypatch)
+    # Smaller still: stalls double the cycles and the waveform halves pysim's speed.
+    small = tmp_path / "small.png"
+    Image.fromarray(load_gray(default_image_path())[36:52, 124:148]).save(small)
+    out, vcd = tmp_path / "out", tmp_path / "wave.vcd"
+    code, _, stderr = run([small, "--out", out, "--viewer", "none", "--gaussian", 3,
+                           "--threshold", 20000, "--max-width", 64, "--stall", 0.3,
+                           "--seed", 7, "--vcd", vcd], capsys)
+    assert code == 0, stderr
+    config = HarrisConfig(max_width=64, gaussian=3, threshold=20000)
+    report = check_outputs(out, small, config, "pysim")
+    assert report["cycles_per_pixel"] > 1.3           # bubbles and back-pressure cost cycles
+    assert vcd.stat().st_size > 0
+    assert "no display" not in stderr                 # none was asked for
+
+
+def test_entry_point(tmp_path, crop_png):
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    done = subprocess.run([sys.executable, "-m", "harris_fpga.sim", crop_png, "--out",
+                           tmp_path / "out"], capture_output=True, text=True, env=env,
+                          timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert json.loads((tmp_path / "out" / "report.json").read_text())["bit_exact"] is True
+
+
+@pytest.mark.slow
+def test_verilator_full_frame(tmp_path, capsys, monkeypatch):
+    pytest.importorskip("harris_fpga.sim.verilator")
+    _no_display(monkeypatch)
+    code, stdout, stderr = run(["--backend", "verilator", "--out", tmp_path / "out",
+                                "--viewer", "none"], capsys)
+    assert code == 0, stderr
+    report = check_outputs(tmp_path / "out", default_image_path(), HarrisConfig(max_width=320),
+                           "verilator")
+    assert report["reference"]["f1"] > 0.9
+    assert report["cycles_per_pixel"] < 1.1
+
+
+def test_interrupted_run_writes_nothing(tmp_path, crop_png, capsys, monkeypatch):
+    out, rrd = tmp_path / "out", tmp_path / "run.rrd"
+    out.mkdir()
+    for name, data in EARLIER.items():
+        (out / name).write_bytes(data)
+
+    def interrupted(gray, config, args, progress):
+        from harris_fpga.sim import simulate
+
+        def stop_halfway(rows, partial):
+            progress(rows, partial)
+            if rows == gray.shape[0] // 2:
+                raise KeyboardInterrupt
+        return simulate(gray, config, progress=stop_halfway)
+
+    monkeypatch.setattr(cli, "_simulate", interrupted)
+    code, _, stderr = run([crop_png, "--out", out, "--save-rrd", rrd, "--viewer", "none"],
+                          capsys)
+    assert code == 130 and "interrupted" in stderr
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == EARLIER
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["crop.png", "out"]
+
+
+def _png_declaring(width, height):
+    """A PNG whose header declares width × height: Pillow refuses to write a 0×0 image."""
+    def chunk(kind, data):
+        return (struct.pack(">I", len(data)) + kind + data
+                + struct.pack(">I", zlib.crc32(kind + data) & 0xFFFFFFFF))
+    return (b"\x89PNG\r\n\x1a\n"
+            + chunk(b"IHDR", struct.pack(">IIBBBBB", width, height, 8, 0, 0, 0, 0))
+            + chunk(b"IDAT", zlib.compress(b"")) + chunk(b"IEND", b""))
+
+
+def _bad_images(tmp_path):
+    good = default_image_path().read_bytes()
+    (tmp_path / "empty.jpg").write_bytes(b"")
+    (tmp_path / "text.jpg").write_text("hello\n")
+    (tmp_path / "truncated.jpg").write_bytes(good[: len(good) * 2 // 3])
+    (tmp_path / "zero.png").write_bytes(_png_declaring(0, 0))
+    Image.new("L", (1, 1)).save(tmp_path / "one.png")
+    Image.new("L", (33, 8)).save(tmp_path / "wide.png")
+    return tmp_path
+
+
+BAD = [
+    (["missing.png"], "no such file"),
+    (["empty.jpg"], "empty"),
+    (["text.jpg"], "not an image"),
+    (["truncated.jpg"], "truncated"),
+    (["zero.png"], "not an image"),
+    (["one.png"], "1×1"),
+    (["wide.png", "--max-width", "32"], "33 pixels wide"),
+    (["--threshold", "-1"], "--threshold"),
+    (["--threshold", "many"], "--threshold"),
+    (["--threshold", str(2 ** 31)], "--threshold"),
+    (["--gaussian", "4"], "--gaussian"),
+    (["--stall", "1"], "--stall"),
+    (["--stall", "nan"], "--stall"),
+    (["--seed", "-3"], "--seed"),
+    (["--max-width", "1"], "--max-width"),
+    (["--backend", "spice"], "--backend"),
+    (["--viewer", "vr"], "--viewer"),
+    (["--web-port", "0"], "--web-port"),
+    (["--serve-seconds", "-1", "--viewer", "web"], "--serve-seconds"),
+    (["--serve-seconds", "5"], "--serve-seconds needs --viewer web"),
+    (["--vcd", "w.vcd", "--backend", "verilator"], "--vcd needs --backend pysim"),
+    (["--frobnicate"], "unrecognized"),
+    (["one.png", "two.png"], "unrecognized"),
+    (["--out", "one.png"], "not a directory"),
+    (["--out", "nowhere/out"], "does not exist"),
+    (["--save-rrd", "nowhere/run.rrd"], "--save-rrd"),
+    (["--save-rrd", "out"], "is a directory"),
+]
+
+
+@pytest.mark.parametrize("argv, words", BAD, ids=[" ".join(a) for a, _ in BAD])
+def test_bad_input(tmp_path, capsys, monkeypatch, argv, words):
+    monkeypatch.chdir(_bad_images(tmp_path))
+    out = tmp_path / "out"
+    out.mkdir()
+    for name, data in EARLIER.items():
+        (out / name).write_bytes(data)
+    before = sorted(os.listdir(tmp_path))
+
+    code, stdout, stderr = run(argv, capsys)
+    assert code == 2
+    assert stderr.count("\n") == 1 and words in stderr, stderr
+    assert "Traceback" not in stderr and stdout == ""
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == EARLIER
+    assert sorted(os.listdir(tmp_path)) == before
+
+
+@pytest.mark.parametrize("argv", [["missing.png"], ["--gaussian", "7"]])
+def test_bad_input_from_the_shell(tmp_path, argv):
+    done = subprocess.run([sys.executable, "-m", "harris_fpga.sim", *argv, "--out",
+                           tmp_path / "out"], capture_output=True, text=True, cwd=tmp_path,
+                          timeout=120)
+    assert done.returncode == 2
+    assert done.stderr.count("\n") == 1 and "error" in done.stderr, done.stderr
+    assert done.stdout == "" and not (tmp_path / "out").exists()
+
+
+def test_spawn_without_display_says_how_to_view(tmp_path, crop_png, capsys, monkeypatch):
+    _no_display(monkeypatch)
+    code, _, stderr = run([crop_png, "--viewer", "spawn", "--out", tmp_path / "out"], capsys)
+    assert code == 0
+    assert "--viewer web" in stderr and "--save-rrd" in stderr and "rerun FILE" in stderr
+
+
+def test_help(capsys):
+    code, stdout, _ = run(["--help"], capsys)
+    assert code == 0
+    for option in ("--backend", "--viewer", "--save-rrd", "--threshold", "--gaussian",
+                   "--max-width", "--stall", "--seed", "--vcd", "--out", "--serve-seconds"):
+        assert option in stdout
