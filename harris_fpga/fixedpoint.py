@@ -16,7 +16,7 @@ gxx, gyy   gsum >> (log2 weights + 5)   floor shift 1  [0, 32 512]              
 gxy        same                                        [-32 513, 32 512]         s16
 det        gxx·gyy − gxy²                              (-2**30, 2**30)           s31
 trace      gxx + gyy                                   [0, 65 024]               u16
-score      det − ((k_num·trace²) >> k_shift)  floor 2  [-(2**30+2**28), 2**30)  s32
+score      det − ((k_num·trace²) >> k_shift)  floor 2  see score_bounds, ⊂ s32  s32
 =========  ==========================================  ========================  ==========
 
 Floor shift 1 divides by the kernel's total weight (making ``g`` a weighted mean) and by a
