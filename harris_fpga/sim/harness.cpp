@@ -1,0 +1,223 @@
+// Streams one frame through the Verilator model of the detector, with no host call per cycle.
+//
+// Usage: harness FRAME WIDTH HEIGHT THRESHOLD STALL SEED IDLE_LIMIT
+//   FRAME       raw 8-bit gray pixels, WIDTH × HEIGHT, raster order
+//   STALL       probability of a bubble or a back-pressure cycle, scaled by 2**32
+//   IDLE_LIMIT  cycles without any transfer after which the design is declared stuck
+//
+// stdout is a binary log read by harris_fpga/sim/verilator.py: a header of five little-endian
+// uint32 (magic, version, tap words, corner words, record words), then fixed-size records
+// {uint64 cycle, uint32 tag, uint32 words[record words]} in the order things happened. Tags:
+// START (first input pixel accepted), TAP (one `pixels` transfer), CORNER (one `corners`
+// transfer), END (words[0..1] = cycles run). Payloads are the ports' raw bits, 32 per word.
+//
+// The stream rules are kept on every port of the detector: an input pixel, once offered, holds its payload and
+// valid until it is taken; the two ready inputs are drawn independently on each cycle.
+// The bit positions of the framing flags come from the Python layouts as -D definitions
+// (PIXEL_EOL_BIT, PIXEL_EOF_BIT, TAP_EOL_BIT, CORNER_EOF_BIT), so this file never repeats them.
+
+#include "Vdut.h"
+#include "verilated.h"
+
+#include <algorithm>
+#include <cerrno>
+#include <cstdint>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <memory>
+#include <vector>
+
+namespace {
+
+constexpr uint32_t MAGIC = 0x52524148;  // "HARR"
+constexpr uint32_t VERSION = 1;
+enum Tag : uint32_t { START = 0, TAP = 1, CORNER = 2, END = 3 };
+
+// Verilator holds ports up to 64 bits in an integer and wider ones in a VlWide of 32-bit words.
+template <std::size_t N>
+std::size_t words_of(const VlWide<N>&) { return N; }
+template <typename T>
+std::size_t words_of(const T&) { return (sizeof(T) + 3) / 4; }
+
+template <std::size_t N>
+void copy_words(const VlWide<N>& value, uint32_t* out) {
+    for (std::size_t i = 0; i < N; ++i) out[i] = value[i];
+}
+template <typename T>
+void copy_words(const T& value, uint32_t* out) {
+    const uint64_t bits = value;
+    out[0] = static_cast<uint32_t>(bits);
+    if (sizeof(T) > 4) out[1] = static_cast<uint32_t>(bits >> 32);
+}
+
+bool bit(const uint32_t* words, unsigned index) { return (words[index / 32] >> (index % 32)) & 1; }
+
+// splitmix64: tiny, seedable, and the same sequence on every platform and compiler.
+struct Rng {
+    uint64_t state;
+    uint32_t next() {
+        uint64_t z = (state += 0x9E3779B97F4A7C15ull);
+        z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
+        z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
+        return static_cast<uint32_t>((z ^ (z >> 31)) >> 32);
+    }
+};
+
+class Log {
+  public:
+    explicit Log(std::size_t record_words) : words_(record_words, 0) {}
+    void header(uint32_t tap_words, uint32_t corner_words) {
+        const uint32_t head[5] = {MAGIC, VERSION, tap_words, corner_words,
+                                  static_cast<uint32_t>(words_.size())};
+        put(head, sizeof head);
+    }
+    uint32_t* words() { return words_.data(); }
+    void record(uint64_t cycle, Tag tag) {
+        const uint32_t t = tag;
+        put(&cycle, sizeof cycle);
+        put(&t, sizeof t);
+        put(words_.data(), words_.size() * sizeof(uint32_t));
+        std::fill(words_.begin(), words_.end(), 0);
+    }
+    // Flushed at each finished row so that the host can show rows as they come out.
+    void flush() {
+        if (std::fflush(stdout) != 0) fail("cannot write the output log");
+    }
+
+  private:
+    static void fail(const char* what) {
+        std::fprintf(stderr, "%s: %s\n", what, std::strerror(errno));
+        std::exit(1);
+    }
+    void put(const void* data, std::size_t size) {
+        if (std::fwrite(data, 1, size, stdout) != size) fail("cannot write the output log");
+    }
+    std::vector<uint32_t> words_;
+};
+
+uint64_t parse(const char* text, const char* name) {
+    char* end = nullptr;
+    errno = 0;
+    const unsigned long long value = std::strtoull(text, &end, 10);
+    if (errno != 0 || end == text || *end != '\0') {
+        std::fprintf(stderr, "%s must be a non-negative integer, not '%s'\n", name, text);
+        std::exit(2);
+    }
+    return value;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+    if (argc != 8) {
+        std::fprintf(stderr, "usage: %s FRAME WIDTH HEIGHT THRESHOLD STALL SEED IDLE_LIMIT\n", argv[0]);
+        return 2;
+    }
+    const uint64_t width = parse(argv[2], "WIDTH");
+    const uint64_t height = parse(argv[3], "HEIGHT");
+    const uint64_t threshold = parse(argv[4], "THRESHOLD");
+    const uint64_t stall = parse(argv[5], "STALL");
+    Rng rng{parse(argv[6], "SEED")};
+    const uint64_t idle_limit = parse(argv[7], "IDLE_LIMIT");
+    const uint64_t pixels = width * height;
+    if (pixels == 0) {
+        std::fprintf(stderr, "the frame must have at least one pixel\n");
+        return 2;
+    }
+
+    std::vector<uint8_t> frame(pixels);
+    FILE* in = std::fopen(argv[1], "rb");
+    if (in == nullptr || std::fread(frame.data(), 1, pixels, in) != pixels) {
+        std::fprintf(stderr, "cannot read %llu pixels from %s\n",
+                     static_cast<unsigned long long>(pixels), argv[1]);
+        return 2;
+    }
+    std::fclose(in);
+    static char buffer[1 << 20];
+    std::setvbuf(stdout, buffer, _IOFBF, sizeof buffer);
+
+    auto context = std::make_unique<VerilatedContext>();
+    auto top = std::make_unique<Vdut>(context.get());
+    const std::size_t tap_words = words_of(top->pixels_payload);
+    const std::size_t corner_words = words_of(top->corners_payload);
+    Log log(tap_words > corner_words ? tap_words : corner_words);
+    log.header(tap_words, corner_words);
+
+    // The model has no reset: every register starts from its initial value.
+    top->threshold = threshold;
+    top->i_valid = 0;
+    top->pixels_ready = 0;
+    top->corners_ready = 0;
+    top->clk = 1;
+    top->eval();
+
+    auto stalls = [&] { return rng.next() < stall; };
+    uint64_t cycle = 0, idle = 0, taps = 0, next = 0;
+    bool offered = false, started = false, closed = false;
+    while (taps < pixels || !closed) {
+        // The model registers its inputs (see _Bench in verilator.py): what is set here is
+        // what the detector sees during the cycle that the next rising edge starts.
+        // A new pixel may be offered only once the previous offer has been taken.
+        if (!offered && next < pixels) {
+            offered = !stalls();
+            if (offered) {
+                const uint64_t x = next % width;
+                top->i_payload = frame[next]
+                    | static_cast<uint32_t>(x == width - 1) << PIXEL_EOL_BIT
+                    | static_cast<uint32_t>(next == pixels - 1) << PIXEL_EOF_BIT;
+            }
+        }
+        top->i_valid = offered;
+        top->pixels_ready = !stalls();
+        top->corners_ready = !stalls();
+        top->clk = 0;
+        top->eval();
+        top->clk = 1;
+        top->eval();
+
+        bool moved = false;
+        if (offered && top->i_ready) {
+            if (!started) {
+                log.record(cycle, START);
+                started = true;
+            }
+            offered = false;
+            ++next;
+            moved = true;
+        }
+        if (top->pixels_valid && top->pixels_ready) {
+            copy_words(top->pixels_payload, log.words());
+            const bool row_done = bit(log.words(), TAP_EOL_BIT);
+            log.record(cycle, TAP);
+            if (row_done) log.flush();
+            ++taps;
+            moved = true;
+        }
+        if (top->corners_valid && top->corners_ready) {
+            copy_words(top->corners_payload, log.words());
+            closed = closed || bit(log.words(), CORNER_EOF_BIT);
+            log.record(cycle, CORNER);
+            moved = true;
+        }
+        idle = moved ? 0 : idle + 1;
+        if (idle > idle_limit) {
+            log.flush();
+            std::fprintf(stderr,
+                         "no transfer for %llu cycles at cycle %llu: %llu of %llu pixels in, "
+                         "%llu taps out, frame %s\n",
+                         static_cast<unsigned long long>(idle_limit),
+                         static_cast<unsigned long long>(cycle),
+                         static_cast<unsigned long long>(next),
+                         static_cast<unsigned long long>(pixels),
+                         static_cast<unsigned long long>(taps), closed ? "closed" : "not closed");
+            return 3;
+        }
+        ++cycle;
+    }
+    copy_words(cycle, log.words());
+    log.record(cycle, END);
+    log.flush();
+    top->final();
+    return 0;
+}
