@@ -136,7 +136,10 @@ class UARTReceiver(wiring.Component):
                         ]
                     # After a framing error the line may be held low (a break): wait for it
                     # to go idle rather than reading the low level as further start bits.
-                    m.next = "Wait"
+                    with m.If(line):
+                        m.next = "Idle"
+                    with m.Else():
+                        m.next = "Wait"
             with m.State("Wait"):
                 with m.If(line):
                     m.next = "Idle"

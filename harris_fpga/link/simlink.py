@@ -1,0 +1,146 @@
+"""The serial link in Amaranth's simulator: a host that drives and reads the UART lines bit by bit.
+
+The board top, :class:`~harris_fpga.gateware.link.SerialDetector`, is simulated whole: the host
+side here toggles its ``rx`` line with start, data and stop bits and decodes its ``tx`` line the
+same way, so the simulation covers the UART, the parser, the detector and the serializer.
+
+The simulated clock is :data:`SIM_CLK_FREQ` with the UART at :data:`SIM_BAUD`: two clock cycles
+per bit, the fewest the receiver accepts, because the simulator's speed is what limits a run.
+Times measured in simulated seconds are therefore those of a real 3 Mbaud link whose detector
+runs at 6 MHz; the link, not the detector, sets the frame rate either way.
+"""
+
+import time
+
+from amaranth.sim import Simulator
+
+from ..gateware.link import SerialDetector
+from .protocol import RecordDecoder
+
+__all__ = ["SIM_CLK_FREQ", "SIM_BAUD", "uart_write", "uart_reader", "SimulatedLink"]
+
+SIM_CLK_FREQ = 6_000_000
+SIM_BAUD = 3_000_000
+
+
+async def uart_write(ctx, line, data, divisor, *, bit_cycles=None, stop_bit=1):
+    """Send ``data`` on ``line`` as 8N1 frames, one bit every ``divisor`` clock cycles.
+
+    Parameters
+    ----------
+    bit_cycles : callable or None
+        ``bit_cycles(k)`` gives the clock cycle at which the k-th bit edge of a byte falls,
+        for testing a sender whose rate differs from the receiver's; by default ``k·divisor``.
+    stop_bit : int
+        Level of the stop bit (0 makes a framing error).
+
+    Returns
+    -------
+    int
+        Clock cycles spent.
+    """
+    edges = bit_cycles or (lambda k: k * divisor)
+    cycles = 0
+    for byte in data:
+        bits = [0] + [(byte >> i) & 1 for i in range(8)] + [stop_bit]
+        for k, bit in enumerate(bits):
+            ctx.set(line, bit)
+            n = max(1, edges(k + 1) - edges(k))
+            await ctx.tick().repeat(n)
+            cycles += n
+        if stop_bit == 0:
+            ctx.set(line, 1)
+            await ctx.tick().repeat(divisor)
+            cycles += divisor
+    return cycles
+
+
+def uart_reader(line, divisor, sink):
+    """A testbench that decodes 8N1 bytes from ``line`` forever, appending them to ``sink``.
+
+    Add it with ``background=True``: it samples each bit in its middle, as a receiver would.
+    """
+    async def testbench(ctx):
+        while True:
+            await ctx.negedge(line)
+            await ctx.tick().repeat(max(1, divisor // 2))
+            byte = 0
+            for i in range(8):
+                await ctx.tick().repeat(divisor)
+                byte |= ctx.get(line) << i
+            await ctx.tick().repeat(divisor)
+            if ctx.get(line):
+                sink.append(byte)
+    return testbench
+
+
+class SimulatedLink:
+    """Runs byte streams through a simulated :class:`SerialDetector` and decodes the replies.
+
+    Parameters
+    ----------
+    config : HarrisConfig
+        The detector's elaboration parameters.
+    idle_timeout : float
+        Simulated seconds of silence that end a frame early (see :class:`SerialDetector`).
+    """
+
+    def __init__(self, config, *, idle_timeout=1e-3):
+        self.dut = SerialDetector(config=config, clk_freq=SIM_CLK_FREQ, baud=SIM_BAUD,
+                                  idle_timeout=idle_timeout)
+
+    def run(self, chunks, *, frames, gap_cycles=0, progress=None):
+        """Send each chunk of bytes, then wait until ``frames`` end records have come back.
+
+        Parameters
+        ----------
+        chunks : list[bytes]
+            Written one after the other, ``gap_cycles`` of idle line after each.
+        frames : int
+            End records to wait for.
+        progress : callable or None
+            ``progress(bytes_sent)`` is called every 64 bytes sent.
+
+        Returns
+        -------
+        tuple[list[harris_fpga.link.protocol.Frame], int, bytes]
+            The decoded frames, the clock cycles the run took, and the raw bytes received.
+        """
+        dut = self.dut
+        divisor = dut.divisor
+        received = []
+        decoder = RecordDecoder()
+        decoded = []
+        state = {"cycles": 0}
+
+        async def host(ctx):
+            ctx.set(dut.rx, 1)
+            await ctx.tick().repeat(4 * divisor)
+            cycles = 4 * divisor
+            sent = 0
+            for chunk in chunks:
+                for offset in range(0, len(chunk), 64):
+                    piece = chunk[offset:offset + 64]
+                    cycles += await uart_write(ctx, dut.rx, piece, divisor)
+                    sent += len(piece)
+                    if progress is not None:
+                        progress(sent)
+                if gap_cycles:
+                    await ctx.tick().repeat(gap_cycles)
+                    cycles += gap_cycles
+            consumed = 0
+            while len(decoded) < frames:
+                await ctx.tick().repeat(10 * divisor)
+                cycles += 10 * divisor
+                decoded.extend(decoder.feed(bytes(received[consumed:])))
+                consumed = len(received)
+            state["cycles"] = cycles
+
+        sim = Simulator(dut)
+        sim.add_clock(1 / SIM_CLK_FREQ)
+        sim.add_testbench(host)
+        sim.add_testbench(uart_reader(dut.tx, divisor, received), background=True)
+        start = time.perf_counter()
+        sim.run()
+        self.wall_s = time.perf_counter() - start
+        return decoded, state["cycles"], bytes(received)
