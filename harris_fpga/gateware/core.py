@@ -33,6 +33,10 @@ class HarrisDetector(wiring.Component):
     taps : bool
         Also output every stage of every pixel on ``pixels`` (for simulation and tests; it
         widens the suppression line buffers to hold them).
+    dsp_multipliers : int or None
+        How many of the detector's :meth:`multipliers` may be synthesised as ``*`` (and so land
+        on DSP blocks); the rest are squares built from logic. None puts no limit. The iCE40
+        UP5K has 8.
 
     Attributes
     ----------
@@ -46,11 +50,19 @@ class HarrisDetector(wiring.Component):
         Every stage of every pixel, in raster order.
     """
 
-    def __init__(self, config=HarrisConfig(), *, taps=False):
+    def __init__(self, config=HarrisConfig(), *, taps=False, dsp_multipliers=None):
         if not isinstance(config, HarrisConfig):
             raise TypeError(f"Configuration must be a HarrisConfig, not {config!r}")
+        total = self.multipliers(config)
+        squares = 2 * (2 * config.radius + 1)
+        if dsp_multipliers is not None and (not isinstance(dsp_multipliers, int)
+                                            or not total - squares <= dsp_multipliers):
+            raise ValueError(f"DSP multiplier count must be an integer of at least "
+                             f"{total - squares} for a {config.gaussian}×{config.gaussian} "
+                             f"window, not {dsp_multipliers!r}")
         self._config = config
         self._taps = bool(taps)
+        self._lut_squares = 0 if dsp_multipliers is None else max(0, total - dsp_multipliers)
         members = {
             "i": In(stream.Signature(Pixel)),
             "threshold": In(THRESHOLD),
@@ -60,9 +72,19 @@ class HarrisDetector(wiring.Component):
             members["pixels"] = Out(stream.Signature(tap_layout()))
         super().__init__(members)
 
+    @staticmethod
+    def multipliers(config):
+        """Multipliers of the detector: 3 products per gradient row, and 3 for the score."""
+        return 3 * (2 * config.radius + 1) + 3
+
     @property
     def config(self):
         return self._config
+
+    @property
+    def lut_squares(self):
+        """How many squares are built from logic instead of a multiplier."""
+        return self._lut_squares
 
     @property
     def taps(self):
@@ -84,7 +106,8 @@ class HarrisDetector(wiring.Component):
                                                        max_width=cfg.max_width)
         m.submodules.pmu = pmu = PixelManagementUnit(column_layout(fx.GRAY, rows + 2), cols=3)
         m.submodules.xy_gradient = grad = XYGradient(rows=rows, taps=taps)
-        m.submodules.square = sq = Square(grad.output_layout, rows=rows, taps=taps)
+        m.submodules.square = sq = Square(grad.output_layout, rows=rows,
+                                             lut_squares=self._lut_squares, taps=taps)
         m.submodules.gaussian = gauss = Gaussian(sq.output_layout, size=cfg.gaussian, taps=taps)
         m.submodules.harris = harris = HarrisExtractor(gauss.output_layout, config=cfg, taps=taps)
         m.submodules.nms = nms = NonMaxSuppression(harris.output_layout, max_width=cfg.max_width)

@@ -16,7 +16,7 @@ _TAPS = ["gray", "ix", "iy", "ixx", "iyy", "ixy"]
 
 
 class HarrisExtractor(wiring.Component):
-    """``score = gxx·gyy − gxy² − ((k_num·(gxx + gyy)²) >> k_shift)``, in three register stages.
+    """``score = gxx·gyy − gxy² − ((k_num·(gxx + gyy)²) >> k_shift)``, in four register stages.
 
     The seed report's equation subtracted the squared *difference*; the Harris response uses
     the trace, the sum. k is dyadic, so k·trace² is a shift-and-add and one floor shift. Each
@@ -38,6 +38,11 @@ class HarrisExtractor(wiring.Component):
         })
         self._terms_layout = data.StructLayout({
             "det": fx.DET, "tt": range((2 * fx.G_DIAG_MAX) ** 2 + 1),
+            "taps": taps_layout(later, taps),
+        })
+        self._k_layout = data.StructLayout({
+            "det": fx.DET,
+            "k_term": range(((config.k_num * (2 * fx.G_DIAG_MAX) ** 2) >> config.k_shift) + 1),
             "taps": taps_layout(later, taps),
         })
         self.output_layout = data.StructLayout({"score": fx.SCORE, "taps": taps_layout(later, taps)})
@@ -72,12 +77,21 @@ class HarrisExtractor(wiring.Component):
         ]
         register(m, products, terms, t)
 
-        out = Signal(self.output_layout)
+        k_terms = stream.Signature(framed(self._k_layout)).create()
+        k = Signal(self._k_layout)
         tv = terms.payload.value
-        k_term = const_mul(tv.tt, self._config.k_num) >> self._config.k_shift
         m.d.comb += [
-            out.score.eq(tv.det - k_term),
-            out.taps.eq(tv.taps),
+            k.det.eq(tv.det),
+            k.k_term.eq(const_mul(tv.tt, self._config.k_num) >> self._config.k_shift),
+            k.taps.eq(tv.taps),
         ]
-        register(m, terms, self.o, out)
+        register(m, terms, k_terms, k)
+
+        out = Signal(self.output_layout)
+        kv = k_terms.payload.value
+        m.d.comb += [
+            out.score.eq(kv.det - kv.k_term),
+            out.taps.eq(kv.taps),
+        ]
+        register(m, k_terms, self.o, out)
         return m

@@ -75,7 +75,7 @@ class _Frame:
 
 
 def run_pysim_frames(frames, config=HarrisConfig(), *, stall=0.0, seed=0, progress=None,
-                     vcd=None):
+                     vcd=None, dut=None):
     """Stream several frames back to back through the detector.
 
     Parameters
@@ -88,12 +88,14 @@ def run_pysim_frames(frames, config=HarrisConfig(), *, stall=0.0, seed=0, progre
     progress : callable(frame_index, rows_done, partial SimResult), optional
     vcd : str, optional
         Path of a VCD waveform to write.
+    dut : HarrisDetector, optional
+        A detector elaborated with other options than the default (it must have taps).
 
     Returns
     -------
     list of SimResult
     """
-    dut = HarrisDetector(config, taps=True)
+    dut = HarrisDetector(config, taps=True) if dut is None else dut
     layout = tap_layout()
     rng = np.random.default_rng(seed)
     inputs = [(_pixel_words(g), thr) for g, thr in frames]

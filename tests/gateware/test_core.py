@@ -75,13 +75,32 @@ def test_one_pixel_per_clock_and_latency(config):
     assert result.cycles == gray.size + latency + 1
 
 
-LATENCY_REGISTERS = {5: 18, 3: 17}
+LATENCY_REGISTERS = {5: 22, 3: 21}
 
 
 @pytest.mark.parametrize("taps", [False, True])
 def test_verilog_export(taps):
     text = verilog.convert(HarrisDetector(HarrisConfig(max_width=64), taps=taps), name="harris")
     assert "module harris" in text and "corners__payload" in text
+
+
+@pytest.mark.parametrize("config,budget", [(CONFIGS[1], 8), (CONFIGS[1], 6), (CONFIGS[0], 8)])
+def test_squares_from_logic_are_bit_exact(config, budget):
+    # The iCE40 build: a 3×3 window's 12 multipliers on the UP5K's 8 DSPs.
+    gray = extremes(10, 14)["noise"]
+    dut = HarrisDetector(config, taps=True, dsp_multipliers=budget)
+    assert dut.lut_squares == HarrisDetector.multipliers(config) - budget
+    assert_bit_exact(simulate_dut(dut, gray), gray, config)
+
+
+def simulate_dut(dut, gray):
+    return run_pysim_frames([(gray, dut.config.threshold)], dut.config, dut=dut)[0]
+
+
+@pytest.mark.parametrize("budget", [5, -1, 8.0])
+def test_init_wrong_dsp_multipliers(budget):
+    with pytest.raises(ValueError, match="DSP multiplier count must be an integer of at least 6"):
+        HarrisDetector(CONFIGS[1], dsp_multipliers=budget)
 
 
 def test_init_wrong_config():
