@@ -186,7 +186,8 @@ class UARTTransmitter(wiring.Component):
         bits = Signal(range(11))
         timer = Signal(range(d))
 
-        m.d.comb += self.i.ready.eq(bits == 0)
+        # The next byte is taken as the stop bit ends, so back-to-back bytes leave no gap.
+        m.d.comb += self.i.ready.eq((bits == 0) | ((bits == 1) & (timer == 0)))
         m.d.comb += self.tx.eq(shreg[0])
 
         with m.If(self.i.valid & self.i.ready):

@@ -79,6 +79,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+# The wire constants are defined once, next to the gateware that implements them.
+from ..gateware.link import (SYNC, STATUS_FRAMING, STATUS_OVERRUN, STATUS_TIMEOUT, TAG_CORNER,
+                             TAG_END, TAG_START)
+
 __all__ = [
     "SYNC", "HEADER_SIZE", "TAG_START", "TAG_CORNER", "TAG_END", "RECORD_SIZES",
     "STATUS_TIMEOUT", "STATUS_OVERRUN", "STATUS_FRAMING", "MAX_THRESHOLD",
@@ -86,18 +90,9 @@ __all__ = [
     "StartRecord", "Frame", "RecordDecoder", "ProtocolError",
 ]
 
-SYNC = b"HRIS"
 HEADER_SIZE = 14
 MAX_THRESHOLD = 2 ** 31 - 1
-
-TAG_START = 0x53
-TAG_CORNER = 0x43
-TAG_END = 0x45
 RECORD_SIZES = {TAG_START: 11, TAG_CORNER: 9, TAG_END: 10}
-
-STATUS_TIMEOUT = 1
-STATUS_OVERRUN = 2
-STATUS_FRAMING = 4
 
 _HEADER_FIELDS = struct.Struct("<HHI")
 _START = struct.Struct("<xHHHBHB")

@@ -1,0 +1,188 @@
+"""The build flow shared by the board top-levels in ``boards/``.
+
+Each board file binds pins, a PLL and LEDs around
+:class:`~harris_fpga.gateware.link.SerialDetector` and hands the result to :func:`board_main`,
+which parses the command line, runs Yosys and nextpnr through amaranth-boards' platform
+(:mod:`.toolchain` finds the tools), writes ``report.json`` (:mod:`.report` reads nextpnr's
+results), prints a summary and optionally programs the board.
+"""
+
+import argparse
+import json
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+
+from ..config import HarrisConfig
+from .report import format_summary, parse_nextpnr
+from .toolchain import use_yowasp_where_missing
+
+__all__ = ["build_board", "board_main"]
+
+#: Name of the top-level design in the build directory.
+NAME = "top"
+
+
+def _family(platform):
+    family = str(getattr(platform, "family", "")).lower()
+    if family not in ("ice40", "ecp5"):
+        raise ValueError(f"No report reader for the platform {platform!r}")
+    return family
+
+
+def _write_json_atomic(path, obj):
+    directory = os.path.dirname(os.path.abspath(path))
+    fd, temp = tempfile.mkstemp(dir=directory, prefix=".report.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w") as f:
+            json.dump(obj, f, indent=2)
+            f.write("\n")
+        os.replace(temp, path)
+    except BaseException:
+        os.unlink(temp)
+        raise
+
+
+def build_board(platform, top, *, board, out_dir, config, clock_hz, baud, synth_opts=(),
+                program=False):
+    """Synthesise, place and route ``top``, write ``out_dir/report.json``, maybe program.
+
+    Parameters
+    ----------
+    platform : amaranth.build.Platform
+        An amaranth-boards platform.
+    top : Elaboratable
+        The board top-level.
+    board : str
+        Name written to the report.
+    out_dir : str
+        Gets ``build/`` (the toolchain's files), the bitstream and ``report.json``.
+    config : HarrisConfig
+        The detector's parameters, for the report.
+    clock_hz : float
+        The core clock the design was built for.
+    baud : int
+        The UART rate, for the report.
+    synth_opts : sequence of str
+        Extra ``synth_*`` options (``-dsp`` maps iCE40 multipliers to SB_MAC16).
+    program : bool
+        Program the board after building.
+
+    Returns
+    -------
+    dict
+        The report.
+
+    Raises
+    ------
+    subprocess.CalledProcessError
+        If a tool fails.
+    """
+    family = _family(platform)
+    use_yowasp_where_missing()
+    build_dir = os.path.join(out_dir, "build")
+    os.makedirs(build_dir, exist_ok=True)
+    start = time.perf_counter()
+    # Timing failure is a result to report, not an error: nextpnr is told to finish anyway.
+    plan = platform.prepare(top, NAME, synth_opts=" ".join(synth_opts),
+                            nextpnr_opts=f"--report {NAME}.report.json --timing-allow-fail")
+    products = plan.execute_local(build_dir)
+    build_s = time.perf_counter() - start
+
+    results = parse_nextpnr(os.path.join(build_dir, f"{NAME}.report.json"),
+                            os.path.join(build_dir, f"{NAME}.tim"), family=family)
+    suffix = ".bin" if family == "ice40" else ".bit"
+    bitstream = os.path.join(out_dir, f"{board}{suffix}")
+    shutil.copyfile(os.path.join(build_dir, NAME + suffix), bitstream)
+    report = dict(
+        board=board,
+        device=f"{platform.device}-{platform.package}",
+        clock_mhz=round(clock_hz / 1e6, 3),
+        fmax_mhz=results["fmax_mhz"],
+        timing_met=results["fmax_mhz"] is not None and results["fmax_mhz"] >= clock_hz / 1e6,
+        max_width=config.max_width,
+        gaussian=config.gaussian,
+        k=str(config.k),
+        baud=baud,
+        luts=results["luts"], ffs=results["ffs"], brams=results["brams"], dsps=results["dsps"],
+        clocks=results["clocks"],
+        synth_opts=list(synth_opts),
+        bitstream=os.path.abspath(bitstream),
+        build_s=round(build_s, 1),
+    )
+    _write_json_atomic(os.path.join(out_dir, "report.json"), report)
+    if program:
+        platform.toolchain_program(products, NAME)
+    return report
+
+
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose errors are one line on stderr, exit code 2."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def board_main(*, board, make_top, defaults, synth_opts=(), variants=None, argv=None):
+    """The command line of a board file.
+
+    Parameters
+    ----------
+    board : str
+        Board name, for the report and the bitstream file.
+    make_top : callable
+        ``make_top(args) -> (platform, top, config, clock_hz)`` from the parsed arguments;
+        ``clock_hz`` is the clock the PLL really makes.
+    defaults : dict
+        Default ``max_width``, ``gaussian``, ``clock_mhz`` and ``baud``.
+    synth_opts : sequence of str
+        Default extra synthesis options.
+    variants : dict or None
+        Variant name → description; adds ``--variant``, the first being the default.
+    argv : list[str] or None
+
+    Returns
+    -------
+    int
+        Exit code: 0 built (even if timing failed: the summary says so), 1 a tool failed,
+        2 bad arguments.
+    """
+    parser = _Parser(prog=f"boards/{board}.py",
+                     description=f"Build the Harris detector bitstream for {board}.")
+    parser.add_argument("--out", required=True, help="output directory")
+    if variants:
+        parser.add_argument("--variant", choices=list(variants), default=next(iter(variants)),
+                            help="FPGA variant (default %(default)s)")
+    parser.add_argument("--max-width", type=int, default=defaults["max_width"],
+                        help="longest line the detector holds (default %(default)s)")
+    parser.add_argument("--gaussian", type=int, choices=(3, 5), default=defaults["gaussian"],
+                        help="Gaussian window (default %(default)s)")
+    parser.add_argument("--clock-mhz", type=float, default=defaults["clock_mhz"],
+                        help="core clock made by the PLL (default %(default)s)")
+    parser.add_argument("--baud", type=int, default=defaults["baud"],
+                        help="UART rate (default %(default)s)")
+    parser.add_argument("--synth-opts", default=" ".join(synth_opts),
+                        help="extra Yosys synth options (default %(default)r)")
+    parser.add_argument("--program", action="store_true", help="program the board after building")
+    args = parser.parse_args(argv)
+
+    try:
+        platform, top, config, clock_hz = make_top(args)
+    except ValueError as e:
+        parser.exit(2, f"{parser.prog}: error: {e}\n")
+    try:
+        report = build_board(platform, top, board=board, out_dir=args.out, config=config,
+                             clock_hz=clock_hz, baud=args.baud,
+                             synth_opts=args.synth_opts.split(), program=args.program)
+    except subprocess.CalledProcessError as e:
+        print(f"{parser.prog}: error: the toolchain failed ({e.cmd!r} returned {e.returncode}); "
+              f"see {os.path.join(args.out, 'build')}", file=sys.stderr)
+        return 1
+    except FileNotFoundError as e:
+        print(f"{parser.prog}: error: {e.strerror}: {e.filename}", file=sys.stderr)
+        return 1
+    print(format_summary(report))
+    return 0
