@@ -48,7 +48,7 @@ def test_agreement_of_identical_and_disjoint_sets():
 def test_config_round_trips_and_defaults():
     cfg = HarrisConfig()
     assert HarrisConfig(**dataclasses.asdict(cfg)) == cfg
-    assert cfg.k == Fraction(13, 256) and cfg.gaussian == 5
+    assert cfg.k == Fraction(13, 256) and cfg.gaussian == 3
     assert HarrisConfig(k="1/16").k == Fraction(1, 16)
     assert HarrisConfig(k=0.0625).k == Fraction(1, 16)
 
