@@ -1,0 +1,16 @@
+"""``python -m harris_fpga.bench``: every published performance figure, measured in one run.
+
+Sections, each in ``bench.json`` and as a table in ``bench.md``:
+
+- throughput and latency of the RTL in clock cycles (Verilator backend), with and without
+  stalls (:mod:`.throughput`);
+- board builds: fmax, resources and the frame rates they give (:mod:`.boards`, :mod:`.video`);
+- this core beside the quoted figures of other designs (:mod:`.quoted`);
+- simulation speed of every engine on the same frame (:mod:`.speed`);
+- agreement with scikit-image on its bundled photos, and localisation on a synthetic
+  checkerboard with exactly known corners (:mod:`.agreement`, :mod:`.checkerboard`).
+"""
+
+from .run import SCHEMA_VERSION, plan, run_bench
+
+__all__ = ["SCHEMA_VERSION", "plan", "run_bench"]

@@ -1,0 +1,60 @@
+"""Cycles per pixel and latency of the RTL, counted by the Verilator backend."""
+
+from ..config import HarrisConfig
+from ..sim.verilator import run_verilator
+from .frames import frame
+
+__all__ = ["DESIGN_WIDTHS", "design_for", "measure_throughput"]
+
+#: Line-buffer lengths of the designs the benchmark elaborates: each frame runs on the
+#: shortest one that holds its lines, so a handful of compiled models serves every size.
+DESIGN_WIDTHS = (320, 640, 1920)
+
+
+def design_for(width, gaussian=HarrisConfig.gaussian):
+    """The configuration a ``width``-pixel frame is simulated with."""
+    for max_width in DESIGN_WIDTHS:
+        if width <= max_width:
+            return HarrisConfig(max_width=max_width, gaussian=gaussian)
+    raise ValueError(f"frames up to {DESIGN_WIDTHS[-1]} pixels wide are benchmarked, "
+                     f"not {width}")
+
+
+def measure_throughput(sizes, stalls, *, cache_dirs, log):
+    """Simulate one frame of each size at each stall probability.
+
+    Cycle counts do not vary from run to run, so each case is simulated once.
+
+    Parameters
+    ----------
+    sizes : list of (int, int)
+        Frame (width, height) pairs.
+    stalls : list of float
+        Probabilities of an input bubble and of output back-pressure per cycle.
+    cache_dirs : dict
+        ``max_width -> cache dir`` (None for the default cache) of the compiled models.
+    log : callable(str)
+        Progress messages.
+
+    Returns
+    -------
+    list of dict
+        ``width``, ``height``, ``max_width``, ``stall``, ``pixels``, ``cycles`` (first pixel in
+        to last output out), ``cycles_per_pixel``, ``latency_cycles`` (cycle at which the first
+        pixel's outputs came out, the first pixel going in at cycle 0) and ``latency_lines``.
+    """
+    rows = []
+    for width, height in sizes:
+        gray = frame(width, height)
+        config = design_for(width)
+        for stall in stalls:
+            log(f"throughput: {width}×{height}, stall {stall:g} (Verilator, max width "
+                f"{config.max_width})")
+            result = run_verilator(gray, config, stall=stall, seed=1,
+                                   cache_dir=cache_dirs.get(config.max_width))
+            latency = int(result.pixel_cycles[0, 0])
+            rows.append(dict(width=width, height=height, max_width=config.max_width,
+                             stall=stall, pixels=result.pixels, cycles=int(result.cycles),
+                             cycles_per_pixel=result.cycles_per_pixel, latency_cycles=latency,
+                             latency_lines=latency / width))
+    return rows

@@ -1,0 +1,153 @@
+"""The benchmark end to end at ``--tiny`` scale: it runs, and its outputs keep their schema.
+
+The figures of a tiny run describe nothing, so only their types and consistency are checked,
+never their values against a speed.
+"""
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from harris_fpga.bench.__main__ import main
+from harris_fpga.bench.checkerboard import localisation, render_checkerboard
+from harris_fpga.bench.frames import PHOTOS
+from harris_fpga.bench.run import SCHEMA_VERSION
+from harris_fpga.bench.video import VIDEO_MODES, frame_rates
+
+pytest.importorskip("harris_fpga.sim.verilator")
+
+TIMED = ("verilator", "golden_model", "skimage", "pysim", "pysim_viewer", "pysim_vcd")
+
+
+def _positive(value):
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and value > 0 \
+        and math.isfinite(value)
+
+
+def _board_report(board, max_width):
+    used = lambda u, a: dict(used=u, available=a)
+    return dict(board=board, device="test", clock_mhz=50.0, fmax_mhz=60.0, timing_met=True,
+                max_width=max_width, gaussian=5, luts=used(4000, 5280), ffs=used(3000, 5280),
+                brams=used(20, 30), dsps=used(4, 8), bitstream="top.bin", build_s=60.0)
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory):
+    """One ``--quick --tiny`` run, with one earlier board report for it to reuse."""
+    out = tmp_path_factory.mktemp("bench")
+    (out / "boards" / "testboard").mkdir(parents=True)
+    (out / "boards" / "testboard" / "report.json").write_text(
+        json.dumps(_board_report("testboard", 640)))
+    # Both sizes fit the 320-pixel design, which the simulator tests compile too.
+    code = main(["--out", str(out), "--quick", "--tiny", "--frames", "32x24,48x8"])
+    return code, out
+
+
+def test_tiny_run_writes_both_files(tiny_run, capsys):
+    code, out = tiny_run
+    assert code == 0
+    bench = json.loads((out / "bench.json").read_text())
+    markdown = (out / "bench.md").read_text()
+    assert bench["schema_version"] == SCHEMA_VERSION
+    assert bench["plan"]["quick"] and bench["plan"]["tiny"]
+    for heading in ("### Throughput", "### Boards", "### Comparison", "### Simulation speed",
+                    "### Agreement with scikit-image", "### Synthetic checkerboard"):
+        assert heading in markdown
+    assert "*quoted*" in markdown
+
+
+def test_throughput_schema(tiny_run):
+    bench = json.loads((tiny_run[1] / "bench.json").read_text())
+    rows = bench["throughput"]
+    assert {(r["width"], r["height"], r["stall"]) for r in rows} == {
+        (32, 24, 0.0), (32, 24, 0.3), (48, 8, 0.0), (48, 8, 0.3)}
+    for r in rows:
+        assert r["pixels"] == r["width"] * r["height"]
+        assert r["cycles"] > r["pixels"] and r["latency_cycles"] > 0
+        assert r["cycles_per_pixel"] == pytest.approx(r["cycles"] / r["pixels"])
+        assert r["max_width"] >= r["width"]
+
+
+def test_speed_schema(tiny_run):
+    speed = json.loads((tiny_run[1] / "bench.json").read_text())["speed"]
+    for key in TIMED:
+        row = speed[key]
+        assert _positive(row["median_s"]) and _positive(row["pixels_per_s"])
+        assert len(row["samples_s"]) >= 1
+    for key in ("verilator", "pysim", "pysim_viewer", "pysim_vcd"):
+        assert speed[key]["bit_exact"] is True
+    assert speed["verilator_compile_s"] is None          # --quick reuses the cached model
+    assert all(_positive(v) for v in speed["ratios"].values())
+    assert speed["pysim_viewer"]["rrd_bytes"] > 0 and speed["pysim_vcd"]["vcd_bytes"] > 0
+
+
+def test_agreement_schema(tiny_run):
+    bench = json.loads((tiny_run[1] / "bench.json").read_text())
+    assert [r["photo"] for r in bench["agreement"]] == list(PHOTOS)
+    for r in bench["agreement"]:
+        if "error" in r:
+            continue
+        for g in ("g5", "g3"):
+            assert set(r[g]) == {"precision", "recall", "f1", "n"}
+            assert 0 <= r[g]["f1"] <= 1
+    rows = bench["checkerboard"]["rows"]
+    assert {r["gaussian"] for r in rows} == {3, 5}
+    for r in rows:
+        for side in ("ours", "skimage"):
+            assert 0 <= r[side]["detection_rate"] <= 1 and r[side]["n_true"] > 0
+
+
+def test_reused_board_report(tiny_run):
+    bench = json.loads((tiny_run[1] / "bench.json").read_text())
+    (board,) = bench["boards"]
+    assert board["board"] == "testboard"
+    rates = {(r["width"], r["height"]): r for r in board["frame_rates"]}
+    assert set(rates) == set(VIDEO_MODES)
+    assert rates[(640, 480)]["fits"] and not rates[(800, 600)]["fits"]
+    # 640×480 was not simulated in this run: no zero-blanking rate is made up for it.
+    assert rates[(640, 480)]["fps_zero_blanking"] is None
+    assert rates[(640, 480)]["fps_blanking"] == pytest.approx(60e6 / (800 * 525))
+    assert rates[(800, 600)]["fps_blanking"] is None
+
+
+def test_frame_rates_use_measured_cycles():
+    rows = [dict(width=640, height=480, stall=0.0, cycles=310_000, latency_cycles=2_600)]
+    (vga, *_) = frame_rates(100.0, 1920, rows)
+    assert vga["fps_zero_blanking"] == pytest.approx(100e6 / 310_000)
+    assert vga["latency_fits_blanking"] is True
+
+
+def test_checkerboard_truth():
+    gray, junctions = render_checkerboard(64, 48, square=8, angle_deg=30,
+                                          centre_offset=(0.25, 0.5))
+    assert gray.dtype == np.uint8 and gray.shape == (48, 64)
+    # Anti-aliased: edge pixels take values between the two levels.
+    assert len(np.unique(gray)) > 10
+    exact = np.column_stack([junctions, np.ones(len(junctions))])
+    summary = localisation(exact, junctions, gray.shape, margin=6)
+    assert summary["detection_rate"] == 1.0 and summary["false"] == 0
+    assert summary["max_px"] == 0.0
+
+
+def _exit_code(argv):
+    """main()'s exit status, whether it returns it or argparse raises it."""
+    try:
+        return main(argv)
+    except SystemExit as e:
+        return e.code
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--out", "{tmp}/file"], "exists and is not a directory"),
+    (["--out", "{tmp}/missing/out"], "does not exist"),
+    (["--out", "{tmp}/o", "--frames", "640by480"], "expected sizes like"),
+    (["--out", "{tmp}/o", "--frames", "4000x10"], "width must be in"),
+])
+def test_bad_input(tmp_path, capsys, argv, message):
+    (tmp_path / "file").write_text("")
+    assert _exit_code([a.format(tmp=tmp_path) for a in argv]) == 2
+    err = capsys.readouterr().err
+    assert message in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "o").exists()
