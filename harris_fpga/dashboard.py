@@ -82,6 +82,9 @@ _PENDING = (24, 24, 28)
 
 _APP_ID = "harris_fpga_sim"
 
+# How long closing waits for a viewer to take the last updates.
+_VIEWER_FLUSH_S = 10.0
+
 _HARDWARE_COLOUR = (255, 50, 50)
 _SKIMAGE_COLOUR = (0, 220, 255)
 
@@ -365,7 +368,12 @@ class Dashboard:
         """
         self.close_recording(keep=keep_recording)
         if self._live is not None:
-            self._live.flush()
+            try:
+                self._live.flush(timeout_sec=_VIEWER_FLUSH_S)
+            except RuntimeError:
+                # The viewer never came up or has gone (a native viewer that could not open a
+                # window, a server already shut down): nothing more can be delivered.
+                pass
             self._live.disconnect()
             self._live = None
 

@@ -11,6 +11,7 @@ Exit status: 0 on success, 1 if the hardware disagrees with the golden model, 2 
 
 import argparse
 import os
+import socket
 import sys
 import time
 
@@ -146,6 +147,17 @@ def _check_paths(args):
         raise _UsageError("--serve-seconds needs --viewer web")
 
 
+def _check_ports(args):
+    """Refuse ports that are taken: rerun's servers would only fail later, in the background."""
+    for option, port in (("--grpc-port", args.grpc_port), ("--web-port", args.web_port)):
+        with socket.socket() as s:
+            s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+            try:
+                s.bind(("0.0.0.0", port))
+            except OSError as e:
+                raise _UsageError(f"{option} {port}: {e.strerror}") from None
+
+
 def _viewer(requested):
     """The viewer to use, and a hint line when the request cannot be met here."""
     if requested in ("web", "none"):
@@ -197,6 +209,8 @@ def _run(args):
                           f"{max_width}")
     config = HarrisConfig(max_width=max_width, gaussian=args.gaussian, threshold=args.threshold)
     viewer, hint = _viewer(args.viewer)
+    if viewer == "web":
+        _check_ports(args)
     if hint:
         print(hint, file=sys.stderr)
 

@@ -7,6 +7,7 @@ marked slow (its first run compiles the model).
 import csv
 import json
 import os
+import socket
 import struct
 import subprocess
 import sys
@@ -231,6 +232,19 @@ def test_bad_input_from_the_shell(tmp_path, argv):
     assert done.returncode == 2
     assert done.stderr.count("\n") == 1 and "error" in done.stderr, done.stderr
     assert done.stdout == "" and not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("option", ["--grpc-port", "--web-port"])
+def test_port_in_use(tmp_path, crop_png, capsys, option):
+    with socket.socket() as taken:
+        taken.bind(("0.0.0.0", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        code, stdout, stderr = run([crop_png, "--viewer", "web", option, port, "--out",
+                                    tmp_path / "out"], capsys)
+    assert code == 2 and stderr.count("\n") == 1
+    assert f"{option} {port}" in stderr and "in use" in stderr
+    assert stdout == "" and not (tmp_path / "out").exists()
 
 
 def test_spawn_without_display_says_how_to_view(tmp_path, crop_png, capsys, monkeypatch):
