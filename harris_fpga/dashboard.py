@@ -24,7 +24,6 @@ Entities
 import io
 import math
 import os
-import tempfile
 import time
 import uuid
 from urllib.parse import quote
@@ -33,6 +32,7 @@ import numpy as np
 from PIL import Image
 
 from .model import STAGES
+from .outputs import temporary_sibling
 
 __all__ = ["STAGE_TITLES", "UPDATES_PER_FRAME", "VIEWERS", "display_available", "display_scales",
            "colorize", "blueprint", "Dashboard"]
@@ -93,7 +93,8 @@ def _lut(anchors, n=256):
     rgb = np.stack([(anchors >> s) & 0xFF for s in (16, 8, 0)], axis=1).astype(float)
     at = np.linspace(0, 1, len(anchors))
     t = np.linspace(0, 1, n)
-    return np.stack([np.interp(t, at, rgb[:, c]) for c in range(3)], axis=1).round().astype(np.uint8)
+    lut = np.stack([np.interp(t, at, rgb[:, c]) for c in range(3)], axis=1)
+    return lut.round().astype(np.uint8)
 
 
 _SEQUENTIAL_LUT = _lut(_INFERNO)
@@ -241,7 +242,8 @@ class Dashboard:
                  grpc_port=9876, updates=UPDATES_PER_FRAME):
         gray = np.asarray(gray)
         if gray.ndim != 2 or gray.dtype != np.uint8:
-            raise ValueError(f"gray must be a 2-D uint8 array, not {gray.dtype} of shape {gray.shape}")
+            raise ValueError(f"gray must be a 2-D uint8 array, not {gray.dtype} of shape "
+                             f"{gray.shape}")
         if set(scales) != set(STAGES):
             raise ValueError(f"scales must have one entry per stage {STAGES}, not {sorted(scales)}")
         if viewer not in VIEWERS:
@@ -295,9 +297,7 @@ class Dashboard:
                 self._live.serve_grpc(grpc_port=self._grpc_port, default_blueprint=blueprint())
                 rr.serve_web_viewer(web_port=self._web_port, open_browser=False)
         if self._save_rrd is not None:
-            directory = os.path.dirname(os.path.abspath(self._save_rrd))
-            fd, self._rrd_temp = tempfile.mkstemp(
-                dir=directory, prefix=f".{os.path.basename(self._save_rrd)}.", suffix=".tmp")
+            fd, self._rrd_temp = temporary_sibling(self._save_rrd)
             os.close(fd)
             self._file = rr.RecordingStream(_APP_ID, recording_id=recording_id)
             self._file.save(self._rrd_temp, default_blueprint=blueprint())

@@ -3,18 +3,19 @@
 Every file Pillow can open is reduced to 8-bit gray in one fixed way, so that the CLI, the tests
 and the benchmarks all feed the hardware the same pixels:
 
-===========================  =====================================================================
-Pillow mode                  Conversion
-===========================  =====================================================================
-``L``                        used as is
-``I;16``, ``I;16L/B/N``      16-bit gray: ``value >> 8`` (the top 8 bits)
-``I`` (32-bit integer)       taken as 16-bit gray (Pillow opens some 16-bit PNG/TIFF so): clipped
-                             to 0..65535, then ``>> 8``
-``RGB``, ``P``, ``CMYK``,    Pillow's ``convert("L")``: ITU-R 601-2 luma,
-``YCbCr``, ``1``, ``F`` …    ``L = R·299/1000 + G·587/1000 + B·114/1000`` (palette images through
-                             their palette, CMYK through RGB, float clipped to 0..255)
-``RGBA``, ``LA``, ``PA`` …   the alpha channel is ignored: the colour values are converted as above
-===========================  =====================================================================
+==========================  =================================================================
+Pillow mode                 Conversion
+==========================  =================================================================
+``L``                       used as is
+``I;16``, ``I;16L/B/N``     16-bit gray: ``value >> 8`` (the top 8 bits)
+``I`` (32-bit integer)      taken as 16-bit gray (Pillow opens some 16-bit PNG/TIFF so):
+                            clipped to 0..65535, then ``>> 8``
+``RGB``, ``P``, ``CMYK``,   Pillow's ``convert("L")``: ITU-R 601-2 luma,
+``YCbCr``, ``1``, ``F`` …   ``L = R·299/1000 + G·587/1000 + B·114/1000`` (palette images
+                            through their palette, CMYK through RGB, float clipped to 0..255)
+``RGBA``, ``LA``, ``PA`` …  the alpha channel is ignored: the colour values are converted
+                            as above
+==========================  =================================================================
 
 The EXIF orientation tag is applied first, so the frame is the photo as a viewer shows it, and a
 multi-frame file (GIF, TIFF) gives its first frame. A frame must be at least

@@ -25,7 +25,8 @@ from PIL import Image, ImageDraw
 
 from .config import HarrisConfig
 
-__all__ = ["OUTPUT_FILES", "config_dict", "make_report", "overlay_image", "write_outputs"]
+__all__ = ["OUTPUT_FILES", "config_dict", "make_report", "overlay_image", "write_outputs",
+           "temporary_sibling"]
 
 #: The files :func:`write_outputs` writes, in the order it renames them.
 OUTPUT_FILES = ("corners.csv", "stages.npz", "overlay.png", "report.json")
@@ -135,12 +136,29 @@ def _umask():
     return mask
 
 
+def temporary_sibling(path):
+    """Create an empty temporary file in the directory of ``path``, to be renamed over it.
+
+    A rename within one directory is atomic, so readers of ``path`` see either the old file or
+    the complete new one. The file gets the permissions a plain ``open()`` would give it, not
+    mkstemp's private 0600.
+
+    Returns
+    -------
+    tuple[int, str]
+        An open file descriptor and the temporary file's path.
+    """
+    path = os.path.abspath(os.fspath(path))
+    fd, temp = tempfile.mkstemp(dir=os.path.dirname(path),
+                                prefix=f".{os.path.basename(path)}.", suffix=".tmp")
+    os.fchmod(fd, 0o666 & ~_umask())
+    return fd, temp
+
+
 def _write_temp(directory, name, payload):
     """Write ``payload`` to a new temporary file next to ``name``; return its path."""
-    fd, path = tempfile.mkstemp(dir=directory, prefix=f".{name}.", suffix=".tmp")
+    fd, path = temporary_sibling(os.path.join(directory, name))
     try:
-        # mkstemp makes the file private (0600); give it the permissions a plain open() would.
-        os.fchmod(fd, 0o666 & ~_umask())
         with os.fdopen(fd, "wb") as f:
             f.write(payload)
             f.flush()

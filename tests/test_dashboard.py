@@ -1,5 +1,7 @@
 """The rerun dashboard: colour scales, argument checks, and what a saved recording holds."""
 
+import stat
+
 import numpy as np
 import pyarrow.compute as pc
 import pytest
@@ -140,6 +142,7 @@ def test_recording(tmp_path, gray, model):
     path = tmp_path / "run.rrd"
     _record(path, gray, model)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["run.rrd"]  # temporary file renamed
+    assert stat.S_IMODE(path.stat().st_mode) & 0o044                   # readable, like open()
 
     reader = rr.chunk.RrdReader(path)
     store = reader.store()
