@@ -1,0 +1,163 @@
+"""The Verilator engine: bit-exact with the golden model and with Amaranth's simulator, on full
+frames and under back-pressure, and compiled once per design."""
+
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from harris_fpga import HarrisConfig
+from harris_fpga.sim import simulate
+from harris_fpga.sim.verilator import compile_model, run_verilator
+from tests.images import assert_bit_exact, crop, photo
+
+#: One design for every test but one: frames of any width up to 640 share its model.
+CONFIG = HarrisConfig(max_width=640, gaussian=3)
+#: The other window size, on a design elaborated for the camera's width.
+OTHER = HarrisConfig(max_width=512, gaussian=5)
+
+FRAMES = {
+    "camera_512x512": lambda: photo("camera"),
+    "hubble_640x480": lambda: crop("hubble_deep_field", 480, 640, y=100, x=200),
+}
+
+
+@pytest.fixture(scope="session")
+def cache_dir(tmp_path_factory):
+    """A model cache for the whole run. pytest-xdist gives each worker its own base temp dir;
+    their parent is the run's, so the workers share one model (the build lock makes the
+    second wait for the first rather than compile it again)."""
+    base = tmp_path_factory.getbasetemp()
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        base = base.parent
+    return base / "verilator-cache"
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("stall", [0.0, 0.3])
+@pytest.mark.parametrize("frame", list(FRAMES))
+def test_full_frames_are_bit_exact(frame, stall, cache_dir):
+    gray = FRAMES[frame]()
+    result = run_verilator(gray, CONFIG, stall=stall, seed=3, cache_dir=cache_dir)
+    assert_bit_exact(result, gray, CONFIG)
+    assert len(result.corners) > 100
+    assert result.backend == "verilator"
+    # Taps leave in raster order, and the frame is timed from its first pixel in.
+    assert np.all(np.diff(result.pixel_cycles.ravel()) > 0)
+    assert result.cycles > result.pixel_cycles.max() >= gray.size - 1
+    if stall:
+        assert result.cycles > gray.size * (1 + stall / 2)     # the stalls really happened
+    else:
+        assert result.cycles_per_pixel < 1.05                  # one pixel per clock
+
+
+def test_matches_amaranth_simulator_cycle_for_cycle(cache_dir):
+    gray = crop("astronaut", 12, 19)
+    fast = run_verilator(gray, CONFIG, cache_dir=cache_dir)
+    slow = simulate(gray, CONFIG, backend="pysim")
+    for name, stage in slow.stages.items():
+        np.testing.assert_array_equal(fast.stages[name], stage, err_msg=name)
+    np.testing.assert_array_equal(fast.corners, slow.corners)
+    np.testing.assert_array_equal(fast.pixel_cycles, slow.pixel_cycles)
+    np.testing.assert_array_equal(fast.corner_cycles, slow.corner_cycles)
+    assert fast.cycles == slow.cycles
+
+
+def test_same_seed_same_stalls(cache_dir):
+    gray = crop("coffee", 9, 30)
+    runs = [run_verilator(gray, CONFIG, stall=0.5, seed=seed, cache_dir=cache_dir)
+            for seed in (1, 1, 2)]
+    assert runs[0].cycles == runs[1].cycles
+    np.testing.assert_array_equal(runs[0].pixel_cycles, runs[1].pixel_cycles)
+    assert runs[2].cycles != runs[0].cycles
+    for run in runs:
+        assert_bit_exact(run, gray, CONFIG)
+
+
+def test_threshold_is_applied_at_run_time(cache_dir):
+    gray = crop("camera", 16, 24)
+    some = HarrisConfig(max_width=640, gaussian=3, threshold=20_000)
+    result = run_verilator(gray, some, cache_dir=cache_dir)
+    assert_bit_exact(result, gray, some)
+    assert compile_model(some, cache_dir) == compile_model(CONFIG, cache_dir)
+
+
+def test_progress_reports_each_row_as_it_comes_out(cache_dir):
+    gray = crop("camera", 7, 11)
+    seen = []
+
+    def progress(rows, partial):
+        seen.append((rows, partial.stages["gray"].copy(), len(partial.corners)))
+
+    result = run_verilator(gray, CONFIG, stall=0.3, seed=5, progress=progress,
+                           cache_dir=cache_dir)
+    assert [rows for rows, _, _ in seen] == list(range(1, gray.shape[0] + 1))
+    for rows, filled, _ in seen:
+        np.testing.assert_array_equal(filled[:rows], gray[:rows])
+        assert not filled[rows:].any()
+    corners = [n for _, _, n in seen]
+    assert corners == sorted(corners) and corners[-1] <= len(result.corners)
+
+
+def test_model_is_reused(cache_dir):
+    model = compile_model(CONFIG, cache_dir)
+    # Written by the build alone: this run's fresh cache compiled the model itself.
+    assert (model.parent / "build_seconds.txt").is_file()
+    before = model.stat()
+    run_verilator(crop("camera", 5, 6), CONFIG, cache_dir=cache_dir)
+    # A new process hashes the design again, and must find the same model.
+    found = subprocess.run(
+        [sys.executable, "-c", "import sys; from harris_fpga import HarrisConfig; "
+         "from harris_fpga.sim.verilator import compile_model; "
+         "print(compile_model(HarrisConfig(max_width=640, gaussian=3), sys.argv[1]))", str(cache_dir)],
+        capture_output=True, text=True, check=True).stdout.strip()
+    assert found == str(model)
+    after = model.stat()
+    assert (after.st_ino, after.st_mtime_ns) == (before.st_ino, before.st_mtime_ns)
+
+
+_RACER = """
+import logging, sys
+from harris_fpga import HarrisConfig
+from harris_fpga.sim.verilator import compile_model
+logging.basicConfig(level=logging.INFO, format="%(message)s")
+print(compile_model(HarrisConfig(max_width=512, gaussian=5), sys.argv[1]))
+"""
+
+
+@pytest.mark.slow
+def test_racing_builds_compile_once_and_other_window_is_bit_exact(tmp_path):
+    # One test for both, so that the second design is compiled only once per run.
+    cache = tmp_path / "cache"
+    racers = [subprocess.Popen([sys.executable, "-c", _RACER, str(cache)], text=True,
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+              for _ in range(2)]
+    outputs = [racer.communicate() for racer in racers]
+    assert [racer.returncode for racer in racers] == [0, 0], outputs
+    paths = {out.strip() for out, _ in outputs}
+    assert len(paths) == 1
+    assert sum(err.count("compiling the Verilator model") for _, err in outputs) == 1
+    assert not list((cache / "verilator").glob(".build-*"))
+
+    gray = photo("camera")
+    result = run_verilator(gray, OTHER, stall=0.3, seed=11, cache_dir=cache)
+    assert_bit_exact(result, gray, OTHER)
+    assert str(compile_model(OTHER, cache)) in paths
+
+
+@pytest.mark.parametrize("change, message", [
+    (dict(stall=1.0), "stall"),
+    (dict(stall=-0.1), "stall"),
+    (dict(seed=-1), "seed"),
+    (dict(gray=np.zeros((4, 641), np.uint8)), "max_width"),
+    (dict(gray=np.zeros((4, 4), np.float32)), "uint8"),
+    (dict(gray=np.zeros((4, 4, 3), np.uint8)), "2-D"),
+    (dict(gray=np.zeros((0, 4), np.uint8)), "non-empty"),
+])
+def test_rejects_bad_arguments(change, message, tmp_path):
+    args = dict(gray=np.zeros((4, 4), np.uint8), stall=0.0, seed=0) | change
+    with pytest.raises(ValueError, match=message):
+        run_verilator(args.pop("gray"), CONFIG, cache_dir=tmp_path, **args)
+    assert not any(tmp_path.iterdir())        # rejected before anything was built
