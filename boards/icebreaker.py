@@ -23,6 +23,9 @@ from harris_fpga.gateware.link import SerialDetector
 #: (the FT2232H runs it reliably) and a 60 MHz core clock, an exact 20 clocks per bit.
 DEFAULTS = dict(max_width=640, gaussian=3, clock_mhz=60.0, baud=3_000_000)
 
+#: SB_MAC16 blocks on the UP5K.
+DSPS = 8
+
 
 class ICEBreakerTop(Elaboratable):
     """Pins, PLL and LEDs around :class:`SerialDetector`.
@@ -37,13 +40,14 @@ class ICEBreakerTop(Elaboratable):
 
     def __init__(self, *, config, clock_hz, baud):
         self.pll = ice40_pll(12e6, clock_hz)
-        self.link = SerialDetector(config=config, clk_freq=self.pll.f_out, baud=baud)
+        self.link = SerialDetector(config=config, clk_freq=self.pll.f_out, baud=baud,
+                                   dsp_multipliers=DSPS)
 
     def elaborate(self, platform):
         m = Module()
 
         clk12 = platform.request("clk12", dir="-")
-        clk = Signal()
+        clk = Signal(name="pll_clk")
         lock = Signal()
         m.submodules.pll = Instance(
             "SB_PLL40_PAD",

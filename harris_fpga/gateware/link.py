@@ -94,18 +94,19 @@ class FrameParser(wiring.Component):
         # rest of the frame is filled with zeros at one pixel per clock, and the frame's status
         # says so. A lost pixel byte makes the frame swallow the next header's first bytes;
         # the parser then hunts through that frame's pixels and locks on the header after it.
+        #
+        # The header register is the frame's width, height and threshold for as long as the
+        # frame lasts: hunting only resumes once the serializer has taken the start record,
+        # whose payload is read from it.
         m = Module()
         m.submodules.crc = crc16 = _CRC16.create()
 
-        sync_word = int.from_bytes(SYNC, "big")
-        recent = Signal(32)
+        matched = Signal(range(len(SYNC)))
         header = Signal(10 * 8)
-        count = Signal(range(11))
+        count = Signal(range(10))
         fields = data.View(data.StructLayout({
             "width": 16, "height": 16, "threshold": 32, "crc": 16}), header)
 
-        width = Signal(COORD)
-        height = Signal(COORD)
         x = Signal(COORD)
         y = Signal(COORD)
         status = Signal(3)
@@ -113,10 +114,13 @@ class FrameParser(wiring.Component):
         first = Signal()
 
         byte = self.i.payload
-        eol = x == width - 1
+        eol = x == fields.width - 1
         m.d.comb += [
             self.o.payload.eol.eq(eol),
-            self.o.payload.eof.eq(eol & (y == height - 1)),
+            self.o.payload.eof.eq(eol & (y == fields.height - 1)),
+            self.threshold.eq(fields.threshold),
+            self.start.payload.width.eq(fields.width),
+            self.start.payload.height.eq(fields.height),
             crc16.data.eq(byte.data),
         ]
 
@@ -126,9 +130,7 @@ class FrameParser(wiring.Component):
             with m.If(eol):
                 m.d.sync += [x.eq(0), y.eq(y + 1)]
             with m.If(first):
-                m.d.sync += [self.start.valid.eq(1),
-                             self.start.payload.width.eq(width),
-                             self.start.payload.height.eq(height)]
+                m.d.sync += self.start.valid.eq(1)
         with m.If(self.start.valid & self.start.ready):
             m.d.sync += self.start.valid.eq(0)
         with m.If(self.summary.valid & self.summary.ready):
@@ -136,13 +138,22 @@ class FrameParser(wiring.Component):
 
         with m.FSM():
             with m.State("Hunt"):
+                # The sync word has no prefix that is also its suffix, so on a mismatch the
+                # only partial match left is its first byte.
                 m.d.comb += self.i.ready.eq(1)
                 with m.If(self.i.valid):
-                    m.d.sync += recent.eq(Cat(byte.data, recent[:24]))
-                    with m.If(Cat(byte.data, recent[:24]) == sync_word):
-                        m.d.sync += [recent.eq(0), count.eq(0)]
-                        m.d.comb += crc16.start.eq(1)
-                        m.next = "Header"
+                    with m.Switch(matched):
+                        for n, expected in enumerate(SYNC):
+                            with m.Case(n):
+                                with m.If(byte.data == expected):
+                                    if n == len(SYNC) - 1:
+                                        m.d.sync += [matched.eq(0), count.eq(0)]
+                                        m.d.comb += crc16.start.eq(1)
+                                        m.next = "Header"
+                                    else:
+                                        m.d.sync += matched.eq(n + 1)
+                                with m.Else():
+                                    m.d.sync += matched.eq(byte.data == SYNC[0])
 
             with m.State("Header"):
                 m.d.comb += [self.i.ready.eq(1),
@@ -157,11 +168,7 @@ class FrameParser(wiring.Component):
                         & (fields.width >= 1) & (fields.width <= self._max_width)
                         & (fields.height >= 1) & ~fields.threshold[31])
                 with m.If(good):
-                    m.d.sync += [
-                        width.eq(fields.width), height.eq(fields.height),
-                        self.threshold.eq(fields.threshold),
-                        x.eq(0), y.eq(0), status.eq(0), idle.eq(0), first.eq(1),
-                    ]
+                    m.d.sync += [x.eq(0), y.eq(0), status.eq(0), idle.eq(0), first.eq(1)]
                     m.next = "Wait"
                 with m.Else():
                     m.next = "Hunt"
@@ -169,7 +176,7 @@ class FrameParser(wiring.Component):
             with m.State("Wait"):
                 # The previous frame's records must be complete before this frame's start
                 # record, so its summary has to have been taken.
-                with m.If(~self.summary.valid & ~self.start.valid):
+                with m.If(~self.summary.valid):
                     m.d.comb += crc16.start.eq(1)
                     m.next = "Pixels"
 
@@ -197,6 +204,7 @@ class FrameParser(wiring.Component):
                 m.d.comb += [
                     self.o.valid.eq(1),
                     self.o.payload.data.eq(0),
+                    crc16.data.eq(0),
                     crc16.valid.eq(pixel_taken),
                 ]
                 with m.If(pixel_taken & self.o.payload.eof):
@@ -207,7 +215,11 @@ class FrameParser(wiring.Component):
                 m.d.sync += [self.summary.valid.eq(1),
                              self.summary.payload.status.eq(status),
                              self.summary.payload.pixel_crc.eq(crc16.crc)]
-                m.next = "Hunt"
+                m.next = "Drain"
+
+            with m.State("Drain"):
+                with m.If(~self.start.valid):
+                    m.next = "Hunt"
 
         return m
 
@@ -245,59 +257,78 @@ class RecordSerializer(wiring.Component):
         })
 
     def elaborate(self, platform):
-        # Records are loaded whole into a shift register and leave from its low byte. A frame's
-        # closing corner record yields a C record if its pixel is a corner, then the E record,
-        # whose last two bytes are the CRC of everything sent for the frame; they are loaded
-        # only once the byte before them has gone, when the CRC register has caught up.
+        # Each record is sent straight from the stream payload it comes from, byte by byte, and
+        # that item is only taken with the record's last byte, so nothing is copied. A frame's
+        # closing corner record yields a C record if its pixel is a corner, then the E record;
+        # the two bytes after the E record are the CRC of everything sent for the frame, and are
+        # the only bytes not fed back into it.
         m = Module()
         cfg = self._config
         m.submodules.crc = crc16 = _CRC16.create()
 
-        buf = Signal(11 * 8)
-        left = Signal(range(12))
+        start, corner, summary = self.start.payload, self.corners.payload, self.summary.payload
         count = Signal(32)
+        records = {
+            "S": [Const(TAG_START, 8), start.width, start.height, Const(cfg.max_width, 16),
+                  Const(cfg.gaussian, 8), Const(cfg.k_num, 16), Const(cfg.k_shift, 8)],
+            "C": [Const(TAG_CORNER, 8), corner.x, corner.y, corner.score],
+            "E": [Const(TAG_END, 8), count, summary.status.as_unsigned(), Const(0, 5),
+                  summary.pixel_crc],
+            "CRC": [crc16.crc],
+        }
+        records = {kind: Cat(*fields) for kind, fields in records.items()}
+        kinds = list(records)
+
+        kind = Signal(range(len(kinds)))
+        index = Signal(range(11))
+        last = Signal()
         corner_sent = Signal()
         crc_next = Signal()
 
+        sent = self.o.valid & self.o.ready
+        with m.Switch(kind):
+            for n, name in enumerate(kinds):
+                with m.Case(n):
+                    value = records[name]
+                    with m.Switch(index):
+                        for i in range(len(value) // 8):
+                            with m.Case(i):
+                                m.d.comb += self.o.payload.eq(value[8 * i:8 * i + 8])
+                    m.d.comb += last.eq(index == len(value) // 8 - 1)
         m.d.comb += [
-            self.o.valid.eq(left != 0),
-            self.o.payload.eq(buf[:8]),
-            crc16.data.eq(buf[:8]),
-            crc16.valid.eq(self.o.valid & self.o.ready),
+            crc16.data.eq(self.o.payload),
+            crc16.valid.eq(sent & (kind != kinds.index("CRC"))),
+            crc16.start.eq(sent & (kind == kinds.index("S")) & (index == 0)),
         ]
-        with m.If(self.o.valid & self.o.ready):
-            m.d.sync += [buf.eq(buf >> 8), left.eq(left - 1)]
 
-        c = self.corners.payload
-        s = self.summary.payload
-        with m.If(left == 0):
-            with m.If(crc_next):
-                m.d.sync += [buf.eq(crc16.crc), left.eq(2), crc_next.eq(0)]
-            with m.Elif(self.start.valid):
-                m.d.comb += [self.start.ready.eq(1), crc16.start.eq(1)]
-                m.d.sync += [
-                    buf.eq(Cat(Const(TAG_START, 8), self.start.payload.width,
-                               self.start.payload.height, Const(cfg.max_width, 16),
-                               Const(cfg.gaussian, 8), Const(cfg.k_num, 16),
-                               Const(cfg.k_shift, 8))),
-                    left.eq(11), count.eq(0),
-                ]
-            with m.Elif(self.corners.valid):
-                with m.If(c.corner & ~corner_sent):
-                    m.d.sync += [buf.eq(Cat(Const(TAG_CORNER, 8), c.x, c.y, c.score)),
-                                 left.eq(9), count.eq(count + 1)]
-                    with m.If(c.eof):
-                        m.d.sync += corner_sent.eq(1)
-                    with m.Else():
-                        m.d.comb += self.corners.ready.eq(1)
-                with m.Elif(c.eof):
-                    with m.If(self.summary.valid):
+        with m.If(sent):
+            m.d.sync += index.eq(index + 1)
+            with m.If(last):
+                m.d.sync += [self.o.valid.eq(0), index.eq(0)]
+                with m.Switch(kind):
+                    with m.Case(kinds.index("S")):
+                        m.d.comb += self.start.ready.eq(1)
+                    with m.Case(kinds.index("C")):
+                        m.d.sync += count.eq(count + 1)
+                        with m.If(corner.eof):
+                            m.d.sync += corner_sent.eq(1)
+                        with m.Else():
+                            m.d.comb += self.corners.ready.eq(1)
+                    with m.Case(kinds.index("E")):
                         m.d.comb += [self.corners.ready.eq(1), self.summary.ready.eq(1)]
-                        m.d.sync += [
-                            buf.eq(Cat(Const(TAG_END, 8), count, s.status.as_unsigned(),
-                                       Const(0, 5), s.pixel_crc)),
-                            left.eq(8), corner_sent.eq(0), crc_next.eq(1),
-                        ]
+                        m.d.sync += [corner_sent.eq(0), crc_next.eq(1)]
+
+        with m.If(~self.o.valid):
+            with m.If(crc_next):
+                m.d.sync += [kind.eq(kinds.index("CRC")), self.o.valid.eq(1), crc_next.eq(0)]
+            with m.Elif(self.start.valid):
+                m.d.sync += [kind.eq(kinds.index("S")), self.o.valid.eq(1), count.eq(0)]
+            with m.Elif(self.corners.valid):
+                with m.If(corner.corner & ~corner_sent):
+                    m.d.sync += [kind.eq(kinds.index("C")), self.o.valid.eq(1)]
+                with m.Elif(corner.eof):
+                    with m.If(self.summary.valid):
+                        m.d.sync += [kind.eq(kinds.index("E")), self.o.valid.eq(1)]
                 with m.Else():
                     m.d.comb += self.corners.ready.eq(1)  # neither a corner nor an end: no record
 
@@ -326,6 +357,8 @@ class SerialDetector(wiring.Component):
     idle_timeout : float
         Seconds without a byte, inside a frame's pixels, after which the frame is padded out
         with zeros, finished and reported with :data:`STATUS_TIMEOUT`.
+    dsp_multipliers : int or None
+        Passed to the detector: how many of its multipliers may land on DSP blocks.
 
     Attributes
     ----------
@@ -339,7 +372,8 @@ class SerialDetector(wiring.Component):
         High when the last finished frame was bad, until a good one finishes (an error LED).
     """
 
-    def __init__(self, *, config, clk_freq, baud, rx_depth=256, idle_timeout=0.1):
+    def __init__(self, *, config, clk_freq, baud, rx_depth=256, idle_timeout=0.1,
+                 dsp_multipliers=None):
         if not isinstance(config, HarrisConfig):
             raise TypeError(f"Configuration must be a HarrisConfig, not {config!r}")
         if not isinstance(rx_depth, int) or rx_depth < 2:
@@ -349,6 +383,7 @@ class SerialDetector(wiring.Component):
             raise ValueError(f"Idle timeout must be a positive number of seconds, "
                              f"not {idle_timeout!r}")
         self._config = config
+        self._detector = HarrisDetector(config, dsp_multipliers=dsp_multipliers)
         self._rx = UARTReceiver(clk_freq=clk_freq, baud=baud)
         self._tx = UARTTransmitter(clk_freq=clk_freq, baud=baud)
         self._clk_freq = clk_freq
@@ -384,7 +419,7 @@ class SerialDetector(wiring.Component):
                                                          depth=self._rx_depth)
         m.submodules.parser = parser = FrameParser(max_width=cfg.max_width,
                                                    idle_cycles=self._idle_cycles)
-        m.submodules.detector = detector = HarrisDetector(cfg)
+        m.submodules.detector = detector = self._detector
         m.submodules.serializer = serializer = RecordSerializer(config=cfg)
         m.submodules.tx = tx = self._tx
 

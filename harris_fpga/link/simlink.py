@@ -83,19 +83,26 @@ class SimulatedLink:
         The detector's elaboration parameters.
     idle_timeout : float
         Simulated seconds of silence that end a frame early (see :class:`SerialDetector`).
+
+    Attributes
+    ----------
+    wall_s : float
+        Wall-clock seconds of the last :meth:`run`.
+    error : bool
+        The board's error output at the end of the last :meth:`run`.
     """
 
     def __init__(self, config, *, idle_timeout=1e-3):
         self.dut = SerialDetector(config=config, clk_freq=SIM_CLK_FREQ, baud=SIM_BAUD,
                                   idle_timeout=idle_timeout)
 
-    def run(self, chunks, *, frames, gap_cycles=0, progress=None):
-        """Send each chunk of bytes, then wait until ``frames`` end records have come back.
+    def run(self, chunks, *, frames, progress=None):
+        """Send the chunks in order, then wait until ``frames`` end records have come back.
 
         Parameters
         ----------
-        chunks : list[bytes]
-            Written one after the other, ``gap_cycles`` of idle line after each.
+        chunks : list[bytes or int]
+            Bytes to write back to back, or a number of clock cycles to leave the line idle.
         frames : int
             End records to wait for.
         progress : callable or None
@@ -119,15 +126,16 @@ class SimulatedLink:
             cycles = 4 * divisor
             sent = 0
             for chunk in chunks:
+                if isinstance(chunk, int):
+                    await ctx.tick().repeat(chunk)
+                    cycles += chunk
+                    continue
                 for offset in range(0, len(chunk), 64):
                     piece = chunk[offset:offset + 64]
                     cycles += await uart_write(ctx, dut.rx, piece, divisor)
                     sent += len(piece)
                     if progress is not None:
                         progress(sent)
-                if gap_cycles:
-                    await ctx.tick().repeat(gap_cycles)
-                    cycles += gap_cycles
             consumed = 0
             while len(decoded) < frames:
                 await ctx.tick().repeat(10 * divisor)
@@ -135,6 +143,7 @@ class SimulatedLink:
                 decoded.extend(decoder.feed(bytes(received[consumed:])))
                 consumed = len(received)
             state["cycles"] = cycles
+            state["error"] = ctx.get(dut.error)
 
         sim = Simulator(dut)
         sim.add_clock(1 / SIM_CLK_FREQ)
@@ -143,4 +152,5 @@ class SimulatedLink:
         start = time.perf_counter()
         sim.run()
         self.wall_s = time.perf_counter() - start
+        self.error = bool(state["error"])
         return decoded, state["cycles"], bytes(received)

@@ -1,0 +1,256 @@
+import numpy as np
+import pytest
+from amaranth.sim import Simulator
+from skimage import data
+
+from harris_fpga import HarrisConfig
+from harris_fpga.gateware.link import (STATUS_FRAMING, STATUS_TIMEOUT, FrameParser,
+                                       RecordSerializer, SerialDetector)
+from harris_fpga.link.protocol import (RecordDecoder, StartRecord, crc16, encode_frame,
+                                       encode_header, pixel_crc)
+from harris_fpga.link.simlink import SimulatedLink, uart_reader, uart_write
+from harris_fpga.model import harris_stages
+from tests.streams import stream_get, stream_put
+
+CONFIG = HarrisConfig(max_width=24, gaussian=3)
+
+
+def _crop(y, x, h=16, w=20):
+    return np.ascontiguousarray(data.camera()[y:y + h, x:x + w])
+
+
+def _model_corners(gray, config, threshold=0):
+    stages = harris_stages(gray, HarrisConfig(max_width=config.max_width,
+                                              gaussian=config.gaussian, k=config.k,
+                                              threshold=threshold))
+    ys, xs = np.nonzero(stages["mask"])
+    return np.stack([xs, ys, stages["score"][ys, xs]], axis=1)
+
+
+def _assert_exact(frame, gray, config, threshold=0):
+    assert frame.problems(pixel_crc(gray)) == []
+    assert frame.start == StartRecord(gray.shape[1], gray.shape[0], config.max_width,
+                                      config.gaussian, config.k_num, config.k_shift)
+    expected = _model_corners(gray, config, threshold)
+    assert len(expected) > 0
+    np.testing.assert_array_equal(frame.corners, expected)
+
+
+# The whole board top, UART bit level included.
+
+def test_link_corners_equal_the_model():
+    gray = _crop(100, 200)
+    link = SimulatedLink(CONFIG)
+    frames, cycles, _ = link.run([encode_frame(gray, 0)], frames=1)
+    assert len(frames) == 1
+    _assert_exact(frames[0], gray, CONFIG)
+    assert not link.error
+
+
+def test_link_5x5_window():
+    config = HarrisConfig(max_width=20, gaussian=5)
+    gray = _crop(300, 260, h=14)
+    frames, _, _ = SimulatedLink(config).run([encode_frame(gray, 0)], frames=1)
+    _assert_exact(frames[0], gray, config)
+
+
+def test_link_two_frames_back_to_back_with_new_sizes_and_thresholds():
+    a, b, tiny = _crop(120, 180), _crop(40, 60, h=10, w=24), _crop(0, 0, h=2, w=2)
+    frames, _, _ = SimulatedLink(CONFIG).run(
+        [encode_frame(a, 0) + encode_frame(b, 20_000) + encode_frame(tiny, 0)], frames=3)
+    _assert_exact(frames[0], a, CONFIG)
+    _assert_exact(frames[1], b, CONFIG, threshold=20_000)
+    assert frames[2].problems(pixel_crc(tiny)) == [] and frames[2].start.width == 2
+
+
+def test_corrupted_pixel_byte_spoils_only_its_own_frame():
+    bad, good = _crop(100, 200), _crop(200, 100)
+    sent = bytearray(encode_frame(bad, 0))
+    sent[14 + 150] ^= 0x5A
+    frames, _, _ = SimulatedLink(CONFIG).run([bytes(sent) + encode_frame(good, 0)], frames=2)
+    assert frames[0].problems(pixel_crc(bad)) == [
+        "the pixels the board received differ from those sent"]
+    _assert_exact(frames[1], good, CONFIG)
+
+
+def test_lost_pixel_byte_costs_the_next_header_then_resyncs():
+    # The short frame eats the next header's first byte, so the board hunts through that
+    # frame's pixels and locks onto the third header.
+    short, eaten, good = _crop(100, 200), _crop(10, 10), _crop(200, 100)
+    sent = bytearray(encode_frame(short, 0))
+    del sent[14 + 77]
+    link = SimulatedLink(CONFIG)
+    frames, _, _ = link.run([bytes(sent) + encode_frame(eaten, 0) + encode_frame(good, 0)],
+                            frames=2)
+    assert frames[0].problems(pixel_crc(short))
+    _assert_exact(frames[1], good, CONFIG)
+    assert not link.error
+
+
+def test_frame_that_stops_is_padded_reported_and_does_not_wedge():
+    cut, good = _crop(100, 200), _crop(200, 100)
+    link = SimulatedLink(CONFIG, idle_timeout=200 / 6e6)
+    frames, _, _ = link.run([encode_frame(cut, 0)[:14 + 100], 400], frames=1)
+    assert frames[0].status == STATUS_TIMEOUT
+    padded = cut.copy()
+    padded.ravel()[100:] = 0
+    assert frames[0].pixel_crc == pixel_crc(padded)
+    assert link.error
+    frames, _, _ = link.run([encode_frame(cut, 0)[:14 + 100], 400, encode_frame(good, 0)],
+                            frames=2)
+    _assert_exact(frames[1], good, CONFIG)
+    assert not link.error
+
+
+@pytest.mark.parametrize("damage", ["crc", "width", "sync"])
+def test_bad_header_is_ignored(damage):
+    dropped, good = _crop(100, 200), _crop(200, 100)
+    sent = bytearray(encode_frame(dropped, 0))
+    if damage == "crc":
+        sent[12] ^= 1
+    elif damage == "width":
+        sent[:14] = encode_header(CONFIG.max_width + 1, 16, 0)
+    else:
+        sent[2] = 0
+    frames, _, _ = SimulatedLink(CONFIG).run([bytes(sent) + encode_frame(good, 0)], frames=1)
+    assert len(frames) == 1
+    _assert_exact(frames[0], good, CONFIG)
+
+
+def test_framing_error_is_reported():
+    gray = _crop(0, 0, h=4, w=6)
+    dut = SerialDetector(config=CONFIG, clk_freq=6e6, baud=3e6)
+    sent = encode_frame(gray, 0)
+    received = []
+
+    async def host(ctx):
+        ctx.set(dut.rx, 1)
+        await ctx.tick().repeat(8)
+        await uart_write(ctx, dut.rx, sent[:20], 2)
+        await uart_write(ctx, dut.rx, sent[20:21], 2, stop_bit=0)
+        await uart_write(ctx, dut.rx, sent[21:], 2)
+        while not RecordDecoder().feed(bytes(received)):
+            await ctx.tick().repeat(40)
+
+    sim = Simulator(dut)
+    sim.add_clock(1 / 6e6)
+    sim.add_testbench(host)
+    sim.add_testbench(uart_reader(dut.tx, 2, received), background=True)
+    sim.run()
+    frame, = RecordDecoder().feed(bytes(received))
+    assert frame.status == STATUS_FRAMING
+    assert frame.pixel_crc == pixel_crc(gray)  # the byte itself arrived intact
+
+
+# The parser and the serializer on their own.
+
+def _run_parser(stream_bytes, pixels, *, max_width=8, idle_cycles=1000):
+    dut = FrameParser(max_width=max_width, idle_cycles=idle_cycles)
+    got, starts, summaries, thresholds = [], [], [], []
+
+    async def producer(ctx):
+        await stream_put(ctx, dut.i, [{"data": b} for b in stream_bytes])
+
+    async def consumer(ctx):
+        ctx.set(dut.start.ready, 1)
+        ctx.set(dut.summary.ready, 1)
+        ctx.set(dut.o.ready, 1)
+        after = 0
+        while after < 4:
+            after += len(got) == pixels
+            _, _, ov, op, thr, sv, sp, mv, mp = await ctx.tick().sample(
+                dut.o.valid, dut.o.payload, dut.threshold, dut.start.valid, dut.start.payload,
+                dut.summary.valid, dut.summary.payload)
+            if ov:
+                got.append((op.data, op.eol, op.eof))
+                if op.eof:
+                    thresholds.append(thr)
+            if sv:
+                starts.append((sp.width, sp.height))
+            if mv:
+                summaries.append((mp.status, mp.pixel_crc))
+
+    sim = Simulator(dut)
+    sim.add_clock(1e-6)
+    sim.add_testbench(producer, background=True)
+    sim.add_testbench(consumer)
+    sim.run()
+    return got, starts, summaries, thresholds
+
+
+def test_parser_frames_pixels_and_finds_a_header_in_noise():
+    gray = np.arange(15, dtype=np.uint8).reshape(3, 5)
+    noise = b"HRI" + b"\x00HR" + b"HRIS" + b"\x01" * 10   # a false sync, then a bad header
+    got, starts, summaries, thresholds = _run_parser(noise + encode_frame(gray, 1234), 15)
+    assert [p[0] for p in got] == list(range(15))
+    assert [(x, y) for _, x, y in got] == [(i % 5 == 4, i == 14) for i in range(15)]
+    assert starts == [(5, 3)]
+    assert summaries == [(0, crc16(gray.tobytes()))]
+    assert thresholds == [1234]
+
+
+def test_parser_pads_a_frame_that_stops():
+    gray = np.full((2, 4), 7, dtype=np.uint8)
+    got, _, summaries, _ = _run_parser(encode_frame(gray, 0)[:14 + 3], 8, idle_cycles=30)
+    assert [p[0] for p in got] == [7, 7, 7, 0, 0, 0, 0, 0]
+    assert summaries == [(STATUS_TIMEOUT, crc16(bytes([7, 7, 7, 0, 0, 0, 0, 0])))]
+
+
+def test_serializer_records_decode():
+    config = HarrisConfig(max_width=640, gaussian=5)
+    dut = RecordSerializer(config=config)
+    corners = [dict(x=3, y=1, score=99, corner=1, eof=0),
+               dict(x=600, y=2, score=2 ** 31 - 1, corner=1, eof=0),
+               dict(x=639, y=479, score=-5, corner=1, eof=1),    # a corner that ends the frame
+               dict(x=0, y=0, score=7, corner=1, eof=0),
+               dict(x=9, y=9, score=0, corner=0, eof=1)]         # an end that is no corner
+    out = []
+
+    async def starts(ctx):
+        # As the parser does, announce a frame only once the previous one has been summed up.
+        await stream_put(ctx, dut.start, [dict(width=640, height=480)])
+        await ctx.tick().until(dut.summary.valid & dut.summary.ready)
+        await stream_put(ctx, dut.start, [dict(width=10, height=10)])
+
+    async def records(ctx):
+        await stream_put(ctx, dut.corners, corners)
+
+    async def summaries(ctx):
+        await stream_put(ctx, dut.summary, [dict(status=0, pixel_crc=0xBEEF),
+                                            dict(status=STATUS_TIMEOUT, pixel_crc=1)])
+
+    async def consumer(ctx):
+        out.extend(await stream_get(ctx, dut.o, 11 + 3 * 9 + 10 + 11 + 9 + 10))
+
+    sim = Simulator(dut)
+    sim.add_clock(1e-6)
+    for tb in (starts, records, summaries):
+        sim.add_testbench(tb, background=True)
+    sim.add_testbench(consumer)
+    sim.run()
+    first, second = RecordDecoder().feed(bytes(out))
+    assert first.start == StartRecord(640, 480, 640, 5, 13, 8)
+    assert first.corners.tolist() == [[3, 1, 99], [600, 2, 2 ** 31 - 1], [639, 479, -5]]
+    assert (first.count, first.status, first.pixel_crc, first.crc_ok) == (3, 0, 0xBEEF, True)
+    assert second.corners.tolist() == [[0, 0, 7]]
+    assert (second.count, second.status, second.crc_ok) == (1, STATUS_TIMEOUT, True)
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    (dict(config=None), "Configuration must be a HarrisConfig"),
+    (dict(rx_depth=1), "Receive buffer depth must be an integer of at least 2"),
+    (dict(idle_timeout=0), "Idle timeout must be a positive number"),
+    (dict(baud=2.5e6), "off at 6000000.0 Hz"),
+])
+def test_init_wrong_serial_detector(kwargs, message):
+    args = dict(config=CONFIG, clk_freq=6e6, baud=3e6) | kwargs
+    with pytest.raises((TypeError, ValueError), match=message):
+        SerialDetector(**args)
+
+
+def test_init_wrong_parser():
+    with pytest.raises(ValueError, match="Maximum width must be an integer in 1..65535"):
+        FrameParser(max_width=70000, idle_cycles=10)
+    with pytest.raises(ValueError, match="Idle cycles must be a positive integer"):
+        FrameParser(max_width=64, idle_cycles=0)
+
