@@ -11,8 +11,10 @@
 // START (first input pixel accepted), TAP (one `pixels` transfer), CORNER (one `corners`
 // transfer), END (words[0..1] = cycles run). Payloads are the ports' raw bits, 32 per word.
 //
-// The stream rules are kept on every port of the detector: an input pixel, once offered, holds its payload and
-// valid until it is taken; the two ready inputs are drawn independently on each cycle.
+// The stream rules are kept on every port of the detector: an input pixel, once offered, holds
+// its payload and valid until it is taken; the two ready inputs are drawn independently on each
+// cycle. The model is the bench of verilator.py, whose inputs are registered: the values set
+// before a rising edge are those the detector sees during the cycle that the edge starts.
 // The bit positions of the framing flags come from the Python layouts as -D definitions
 // (PIXEL_EOL_BIT, PIXEL_EOF_BIT, TAP_EOL_BIT, CORNER_EOF_BIT), so this file never repeats them.
 
@@ -144,20 +146,19 @@ int main(int argc, char** argv) {
     Log log(tap_words > corner_words ? tap_words : corner_words);
     log.header(tap_words, corner_words);
 
-    // The model has no reset: every register starts from its initial value.
+    // The model has no reset: every register starts from its initial value, as in Amaranth's
+    // simulator. A first evaluation with the clock low settles it without a clock edge.
     top->threshold = threshold;
     top->i_valid = 0;
     top->pixels_ready = 0;
     top->corners_ready = 0;
-    top->clk = 1;
+    top->clk = 0;
     top->eval();
 
     auto stalls = [&] { return rng.next() < stall; };
     uint64_t cycle = 0, idle = 0, taps = 0, next = 0;
     bool offered = false, started = false, closed = false;
     while (taps < pixels || !closed) {
-        // The model registers its inputs (see _Bench in verilator.py): what is set here is
-        // what the detector sees during the cycle that the next rising edge starts.
         // A new pixel may be offered only once the previous offer has been taken.
         if (!offered && next < pixels) {
             offered = !stalls();
