@@ -68,19 +68,20 @@ struct Rng {
 
 class Log {
   public:
-    explicit Log(std::size_t record_words) : words_(record_words, 0) {}
+    // A record is {uint64 cycle, uint32 tag, uint32 words[]}, staged whole for one fwrite.
+    explicit Log(std::size_t record_words) : record_(3 + record_words, 0) {}
     void header(uint32_t tap_words, uint32_t corner_words) {
         const uint32_t head[5] = {MAGIC, VERSION, tap_words, corner_words,
-                                  static_cast<uint32_t>(words_.size())};
+                                  static_cast<uint32_t>(record_.size() - 3)};
         put(head, sizeof head);
     }
-    uint32_t* words() { return words_.data(); }
+    uint32_t* words() { return record_.data() + 3; }
     void record(uint64_t cycle, Tag tag) {
-        const uint32_t t = tag;
-        put(&cycle, sizeof cycle);
-        put(&t, sizeof t);
-        put(words_.data(), words_.size() * sizeof(uint32_t));
-        std::fill(words_.begin(), words_.end(), 0);
+        record_[0] = static_cast<uint32_t>(cycle);
+        record_[1] = static_cast<uint32_t>(cycle >> 32);
+        record_[2] = tag;
+        put(record_.data(), record_.size() * sizeof(uint32_t));
+        std::fill(record_.begin() + 3, record_.end(), 0);
     }
     // Flushed at each finished row so that the host can show rows as they come out.
     void flush() {
@@ -95,7 +96,7 @@ class Log {
     void put(const void* data, std::size_t size) {
         if (std::fwrite(data, 1, size, stdout) != size) fail("cannot write the output log");
     }
-    std::vector<uint32_t> words_;
+    std::vector<uint32_t> record_;
 };
 
 uint64_t parse(const char* text, const char* name) {
