@@ -47,7 +47,8 @@ def _header(bench):
 
 
 def _throughput(bench):
-    rows = [[_size((r["width"], r["height"])), r["max_width"], f"{r['stall']:g}",
+    rows = [[_size((r["width"], r["height"])), r["max_width"],
+             f"{r['gaussian']}×{r['gaussian']}", f"{r['stall']:g}",
              _f(r["cycles"]), _f(r["cycles_per_pixel"], 4), _f(r["latency_cycles"]),
              _f(r["latency_lines"], 2)] for r in bench["throughput"]]
     return "\n\n".join([
@@ -56,7 +57,7 @@ def _throughput(bench):
         "from the first pixel in to the last output out; latency is the cycle at which the "
         "first pixel's outputs come out. At stall *p* the input has a bubble, and each output "
         "is held off, with probability *p* on every cycle.",
-        _table(["Frame", "Line buffers (px)", "Stall", "Cycles", "Cycles/pixel",
+        _table(["Frame", "Line buffers (px)", "Window", "Stall", "Cycles", "Cycles/pixel",
                 "Latency (cycles)", "Latency (lines)"], rows)])
 
 
@@ -86,15 +87,16 @@ def _boards(bench, boards_dir):
                     zero = blank = f"lines over {b['max_width']} px"
                 else:
                     zero = _f(r["fps_zero_blanking"], 1)
-                    blank = _f(r["fps_blanking"], 1)
+                    blank = ("latency exceeds the blanking" if r["latency_fits_blanking"] is False
+                             else _f(r["fps_blanking"], 1))
                 rows.append([b["board"], _size((r["width"], r["height"])), zero, blank,
                              f"{_size(r['total'])} ({r['standard']})"])
         parts += ["#### Frame rate at fmax",
                   "Zero blanking: one frame every measured frame's cycles (its pixels plus the "
-                  "latency, while the core drains before taking the next frame). Standard "
-                  "blanking: one frame every total-timing pixel clocks; the latency fits in "
-                  "the vertical blanking, as checked against the measured latency. "
-                  f"{_DASH}: that frame size was not simulated in this run.",
+                  "latency, while the core drains before taking the next frame), simulated on "
+                  "the board's own configuration. Standard "
+                  "blanking: one frame every total-timing pixel clocks, provided the measured "
+                  "latency fits in the blanking after the frame's last pixel (it is checked).",
                   _table(["Board", "Frame", "Zero blanking (fps)", "Standard blanking (fps)",
                           "Total timing"], rows)]
     return "\n\n".join(parts)
@@ -171,8 +173,9 @@ def _speed(bench):
     compile_s = s["verilator_compile_s"]
     ratios = s["ratios"]
     notes = [
-        f"One-off Verilator compile of the {s['verilator_max_width']}-pixel design into an "
-        f"empty cache: " + (f"{compile_s:.0f} s." if compile_s is not None
+        f"Every engine runs the design with {s['config']['max_width']}-pixel line buffers and "
+        f"the {s['config']['gaussian']}×{s['config']['gaussian']} window. One-off Verilator "
+        f"compile of it into an empty cache: " + (f"{compile_s:.0f} s." if compile_s is not None
                             else "not measured (`--quick` uses the cached model)."),
         f"Verilator takes {ratios['verilator_time_over_skimage']:.2f}× scikit-image's time "
         f"and the golden model {ratios['golden_model_time_over_skimage']:.2f}×, on the same "
@@ -243,8 +246,11 @@ def _checkerboard(bench):
         f"detector's corners in that region the strongest, as many as there are junctions, "
         f"are kept. Detection rate: junctions with a kept corner within {c['tolerance']} px; "
         f"false: kept corners near no junction; error: distance from a found junction to the "
-        f"nearest kept corner. Both detectors report whole pixels, and scikit-image here is "
-        f"`corner_harris` + `corner_peaks` without `corner_subpix`.",
+        f"nearest kept corner. Both detectors report whole pixels (on uniformly placed points "
+        f"that alone costs a mean 0.38 px), and scikit-image here is `corner_harris` + "
+        f"`corner_peaks` without `corner_subpix`. Near 0° the gradients change sign across "
+        f"each junction, so the Harris response dips at the junction itself and peaks about "
+        f"a pixel away: scikit-image's floating point shows the same error.",
         _table(["Rotation", "Window", "Junctions", "Detection rate", "False",
                 "Mean error (px)", "Median error (px)", "scikit-image detection", "False",
                 "Mean error (px)", "Median error (px)"], rows)])

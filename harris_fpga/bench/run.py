@@ -10,6 +10,8 @@ from datetime import datetime, timezone
 from importlib import metadata
 from pathlib import Path
 
+from ..config import HarrisConfig
+from ..outputs import config_dict
 from .agreement import checkerboard_accuracy, photo_agreement
 from .boards import BOARDS, build_board, load_reports
 from .frames import frame
@@ -112,6 +114,19 @@ def _boards(plan, boards_dir, log):
     return reports
 
 
+def _board_frame_rates(board, log):
+    """Frame rates at the board's fmax, from cycles measured on the board's own design.
+
+    The latency, and so the frame period without blanking, depends on the window size, so
+    each video mode that fits is simulated on the configuration the board was built with.
+    """
+    config = HarrisConfig(max_width=board["max_width"], gaussian=board["gaussian"])
+    sizes = [size for size in VIDEO_MODES if size[0] <= config.max_width]
+    log(f"boards: {board['board']}'s design on {len(sizes)} video mode(s)")
+    cycles = measure_throughput(sizes, [0.0], cache_dirs={}, log=log, config=config)
+    return frame_rates(board["fmax_mhz"], board["max_width"], cycles)
+
+
 def _comparison(throughput, boards):
     """This core's measured figures beside the quoted ones, at the quoted clocks too."""
     stall0 = {(r["width"], r["height"]): r for r in throughput if r["stall"] == 0}
@@ -148,13 +163,12 @@ def run_bench(out_dir, plan, log):
     fresh = tempfile.mkdtemp(prefix="harris-bench-cache-") if plan.compile_fresh else None
     try:
         compile_s = measure_compile(speed_config, fresh, log) if fresh else None
-        cache_dirs = {speed_config.max_width: fresh} if fresh else {}
+        cache_dirs = {speed_config: fresh} if fresh else {}
         speed = measure_speed(frame(*plan.speed_frame), speed_config,
                               pysim_size=plan.pysim_frame, repeats=plan.repeats,
-                              pysim_repeats=plan.pysim_repeats,
-                              cache_dir=cache_dirs.get(speed_config.max_width), log=log)
+                              pysim_repeats=plan.pysim_repeats, cache_dir=fresh, log=log)
         speed["verilator_compile_s"] = compile_s
-        speed["verilator_max_width"] = speed_config.max_width
+        speed["config"] = config_dict(speed_config)
         result["speed"] = speed
         result["throughput"] = measure_throughput(plan.frames, STALLS, cache_dirs=cache_dirs,
                                                   log=log)
@@ -169,8 +183,7 @@ def run_bench(out_dir, plan, log):
     boards = _boards(plan, Path(out_dir) / "boards", log)
     for board in boards:
         if "error" not in board:
-            board["frame_rates"] = frame_rates(board["fmax_mhz"], board["max_width"],
-                                               result["throughput"])
+            board["frame_rates"] = _board_frame_rates(board, log)
     result["boards"] = boards
     result["video_modes"] = {f"{w}x{h}": dict(total=[t[0], t[1]], standard=t[2])
                              for (w, h), t in VIDEO_MODES.items()}

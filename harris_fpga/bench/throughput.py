@@ -20,7 +20,7 @@ def design_for(width, gaussian=HarrisConfig.gaussian):
                      f"not {width}")
 
 
-def measure_throughput(sizes, stalls, *, cache_dirs, log):
+def measure_throughput(sizes, stalls, *, cache_dirs, log, config=None):
     """Simulate one frame of each size at each stall probability.
 
     Cycle counts do not vary from run to run, so each case is simulated once.
@@ -32,29 +32,31 @@ def measure_throughput(sizes, stalls, *, cache_dirs, log):
     stalls : list of float
         Probabilities of an input bubble and of output back-pressure per cycle.
     cache_dirs : dict
-        ``max_width -> cache dir`` (None for the default cache) of the compiled models.
+        ``HarrisConfig -> cache dir`` of compiled models; the default cache for the others.
     log : callable(str)
         Progress messages.
+    config : HarrisConfig, optional
+        The design to simulate; by default :func:`design_for` each frame's width.
 
     Returns
     -------
     list of dict
-        ``width``, ``height``, ``max_width``, ``stall``, ``pixels``, ``cycles`` (first pixel in
+        ``width``, ``height``, ``max_width``, ``gaussian``, ``stall``, ``pixels``, ``cycles`` (first pixel in
         to last output out), ``cycles_per_pixel``, ``latency_cycles`` (cycle at which the first
         pixel's outputs came out, the first pixel going in at cycle 0) and ``latency_lines``.
     """
     rows = []
     for width, height in sizes:
         gray = frame(width, height)
-        config = design_for(width)
+        design = design_for(width) if config is None else config
         for stall in stalls:
             log(f"throughput: {width}×{height}, stall {stall:g} (Verilator, max width "
-                f"{config.max_width})")
-            result = run_verilator(gray, config, stall=stall, seed=1,
-                                   cache_dir=cache_dirs.get(config.max_width))
+                f"{design.max_width}, {design.gaussian}×{design.gaussian} window)")
+            result = run_verilator(gray, design, stall=stall, seed=1,
+                                   cache_dir=cache_dirs.get(design))
             latency = int(result.pixel_cycles[0, 0])
-            rows.append(dict(width=width, height=height, max_width=config.max_width,
-                             stall=stall, pixels=result.pixels, cycles=int(result.cycles),
+            rows.append(dict(width=width, height=height, max_width=design.max_width,
+                             gaussian=design.gaussian, stall=stall, pixels=result.pixels, cycles=int(result.cycles),
                              cycles_per_pixel=result.cycles_per_pixel, latency_cycles=latency,
                              latency_lines=latency / width))
     return rows

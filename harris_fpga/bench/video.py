@@ -37,7 +37,8 @@ def frame_rates(fmax_mhz, max_width, throughput):
     -------
     list of dict
         One per mode: ``width``, ``height``, ``standard``, ``total``, ``fits`` (line within
-        ``max_width``), ``fps_zero_blanking`` (None when the size was not simulated),
+        ``max_width``), the simulated ``cycles`` and ``latency_cycles``,
+        ``fps_zero_blanking`` (None when the size was not simulated),
         ``fps_blanking`` and ``latency_fits_blanking`` (None when not simulated).
     """
     hz = fmax_mhz * 1e6
@@ -45,11 +46,12 @@ def frame_rates(fmax_mhz, max_width, throughput):
     rows = []
     for (width, height), (htotal, vtotal, standard) in VIDEO_MODES.items():
         row = dict(width=width, height=height, standard=standard, total=[htotal, vtotal],
-                   fits=width <= max_width, fps_zero_blanking=None, fps_blanking=None,
-                   latency_fits_blanking=None)
+                   fits=width <= max_width, cycles=None, latency_cycles=None,
+                   fps_zero_blanking=None, fps_blanking=None, latency_fits_blanking=None)
         if row["fits"]:
             sim = measured.get((width, height))
             if sim is not None:
+                row.update(cycles=sim["cycles"], latency_cycles=sim["latency_cycles"])
                 row["fps_zero_blanking"] = hz / sim["cycles"]
                 blanking = (htotal - width) + (vtotal - height) * htotal
                 row["latency_fits_blanking"] = sim["latency_cycles"] <= blanking

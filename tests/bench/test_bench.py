@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from harris_fpga.bench.__main__ import main
+from harris_fpga.config import HarrisConfig
 from harris_fpga.bench.checkerboard import localisation, render_checkerboard
 from harris_fpga.bench.frames import PHOTOS
 from harris_fpga.bench.run import SCHEMA_VERSION
@@ -29,8 +30,9 @@ def _positive(value):
 def _board_report(board, max_width):
     used = lambda u, a: dict(used=u, available=a)
     return dict(board=board, device="test", clock_mhz=50.0, fmax_mhz=60.0, timing_met=True,
-                max_width=max_width, gaussian=5, luts=used(4000, 5280), ffs=used(3000, 5280),
-                brams=used(20, 30), dsps=used(4, 8), bitstream="top.bin", build_s=60.0)
+                max_width=max_width, gaussian=HarrisConfig.gaussian, luts=used(4000, 5280),
+                ffs=used(3000, 5280), brams=used(20, 30), dsps=used(4, 8),
+                bitstream="top.bin", build_s=60.0)
 
 
 @pytest.fixture(scope="module")
@@ -39,7 +41,7 @@ def tiny_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("bench")
     (out / "boards" / "testboard").mkdir(parents=True)
     (out / "boards" / "testboard" / "report.json").write_text(
-        json.dumps(_board_report("testboard", 640)))
+        json.dumps(_board_report("testboard", 320)))
     # Both sizes fit the 320-pixel design, which the simulator tests compile too.
     code = main(["--out", str(out), "--quick", "--tiny", "--frames", "32x24,48x8"])
     return code, out
@@ -105,18 +107,22 @@ def test_reused_board_report(tiny_run):
     assert board["board"] == "testboard"
     rates = {(r["width"], r["height"]): r for r in board["frame_rates"]}
     assert set(rates) == set(VIDEO_MODES)
-    assert rates[(640, 480)]["fits"] and not rates[(800, 600)]["fits"]
-    # 640×480 was not simulated in this run: no zero-blanking rate is made up for it.
-    assert rates[(640, 480)]["fps_zero_blanking"] is None
-    assert rates[(640, 480)]["fps_blanking"] == pytest.approx(60e6 / (800 * 525))
-    assert rates[(800, 600)]["fps_blanking"] is None
+    # Lines longer than the build holds get no frame rate.
+    assert not any(r["fits"] or r["fps_zero_blanking"] or r["fps_blanking"]
+                   for r in rates.values())
+    assert "lines over 320 px" in (tiny_run[1] / "bench.md").read_text()
 
 
 def test_frame_rates_use_measured_cycles():
     rows = [dict(width=640, height=480, stall=0.0, cycles=310_000, latency_cycles=2_600)]
-    (vga, *_) = frame_rates(100.0, 1920, rows)
+    vga, svga, _ = frame_rates(100.0, 800, rows)
     assert vga["fps_zero_blanking"] == pytest.approx(100e6 / 310_000)
+    assert vga["fps_blanking"] == pytest.approx(100e6 / (800 * 525))
     assert vga["latency_fits_blanking"] is True
+    # Fits the build but not simulated: nothing made up without blanking.
+    assert svga["fits"] and svga["fps_zero_blanking"] is None
+    late = [dict(rows[0], latency_cycles=800 * 45 + 161)]
+    assert frame_rates(100.0, 800, late)[0]["fps_blanking"] is None
 
 
 def test_checkerboard_truth():
