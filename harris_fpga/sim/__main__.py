@@ -230,7 +230,7 @@ def _run(args):
     finished = False
     try:
         with tqdm(total=width * height, unit="px", unit_scale=True, desc="simulating",
-                  file=sys.stderr) as bar:
+                  file=sys.stderr, mininterval=0.5) as bar:
             def progress(rows_done, partial):
                 bar.update(rows_done * width - bar.n)
                 if dashboard is not None:
