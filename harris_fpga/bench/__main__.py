@@ -5,9 +5,10 @@ everything (see :mod:`harris_fpga.bench`), prints progress on stderr and the Mar
 on stdout, and writes ``DIR/bench.json`` and ``DIR/bench.md``. Board builds go to
 ``DIR/boards/<board>/``, where ``--quick`` finds them again.
 
-Exit status: 0 on success, 1 if a board build failed or a simulator disagreed with the golden
-model (the files are still written, with the failure in them), 2 for bad input (one line on
-stderr, nothing written), 130 when interrupted.
+Exit status: 0 on success; 1 if a board build failed or a simulator disagreed with the golden
+model (the files are still written, with the failure in them), or if a simulator could not run
+at all (nothing written); 2 for bad input (one line on stderr, nothing written); 130 when
+interrupted.
 """
 
 import argparse
@@ -58,7 +59,7 @@ def build_parser():
                         "DIR/boards/<board>/")
     p.add_argument("--quick", action="store_true",
                    help="skip the board builds and reuse the reports in DIR/boards/, time "
-                        "fewer repeats, and use already-compiled Verilator models")
+                        "fewer repeats, and skip timing a Verilator compile from scratch")
     p.add_argument("--tiny", action="store_true",
                    help="shrink every frame to a few dozen pixels: checks that the benchmark "
                         "runs, in seconds; the figures mean nothing")
@@ -130,6 +131,11 @@ def main(argv=None):
     except KeyboardInterrupt:
         print(f"{_PROG}: interrupted; bench.json and bench.md not written", file=sys.stderr)
         return 130
+    except RuntimeError as e:
+        # A simulator that cannot be built or breaks its stream rules: nothing to measure.
+        first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+        print(f"{_PROG}: error: {first}; bench.json and bench.md not written", file=sys.stderr)
+        return 1
     print(markdown, end="")
     log(f"wrote {os.path.join(args.out, 'bench.json')} and bench.md")
     failures = _failures(bench)

@@ -37,6 +37,8 @@ class Plan:
 
     Attributes
     ----------
+    quick, tiny : bool
+        The command-line switches this plan was made for (see :func:`plan`).
     frames : tuple of (int, int)
         Throughput frame sizes.
     speed_frame, pysim_frame : (int, int)
@@ -45,7 +47,12 @@ class Plan:
         Runs per timed figure.
     agreement_crop : (int, int) or None
         Centre crop of each photo, or the whole photo.
-    board, square, angles : checkerboard frame size, square side and rotations.
+    board : (int, int)
+        Checkerboard frame (width, height).
+    square : float
+        Checkerboard square side in pixels.
+    angles : tuple of float
+        Checkerboard rotations in degrees.
     build_boards, compile_fresh : bool
         Build the bitstreams; time a Verilator compile into an empty cache.
     """
