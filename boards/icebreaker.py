@@ -47,7 +47,7 @@ class ICEBreakerTop(Elaboratable):
         m = Module()
 
         clk12 = platform.request("clk12", dir="-")
-        clk = Signal(name="pll_clk")
+        clk = Signal()
         lock = Signal()
         m.submodules.pll = Instance(
             "SB_PLL40_PAD",
@@ -57,8 +57,8 @@ class ICEBreakerTop(Elaboratable):
             i_PACKAGEPIN=clk12.io, i_RESETB=1, i_BYPASS=0,
             o_PLLOUTGLOBAL=clk, o_LOCK=lock,
         )
-        platform.add_clock_constraint(clk, self.pll.f_out)
-        pll_domain(m, clk, lock, hold_cycles=int(15e-6 * self.pll.f_out))
+        sync = pll_domain(m, clk, lock, hold_cycles=int(15e-6 * self.pll.f_out))
+        platform.add_clock_constraint(sync.clk, self.pll.f_out)
 
         m.submodules.link = link = self.link
         uart = platform.request("uart", 0, dir={"rx": "-", "tx": "-"})

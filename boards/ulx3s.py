@@ -54,7 +54,7 @@ class ULX3STop(Elaboratable):
 
         clk25 = platform.request("clk25", dir="-")
         m.submodules.clk25 = clk25_buf = io.Buffer("i", clk25)
-        clk = Signal(name="pll_clk")
+        clk = Signal()
         lock = Signal()
         m.submodules.pll = Instance(
             "EHXPLLL",
@@ -72,8 +72,8 @@ class ULX3STop(Elaboratable):
             i_PLLWAKESYNC=0, i_ENCLKOP=0,
             o_CLKOP=clk, o_LOCK=lock,
         )
-        platform.add_clock_constraint(clk, pll.f_out)
-        pll_domain(m, clk, lock, hold_cycles=int(15e-6 * pll.f_out))
+        sync = pll_domain(m, clk, lock, hold_cycles=int(15e-6 * pll.f_out))
+        platform.add_clock_constraint(sync.clk, pll.f_out)
 
         m.submodules.link = link = self.link
         uart = platform.request("uart", 0, dir="-")

@@ -130,10 +130,15 @@ def pll_domain(m, clk, lock, *, hold_cycles):
     lock : Signal
         The PLL's lock output.
     hold_cycles : int
+
+    Returns
+    -------
+    ClockDomain
+        The ``sync`` domain; constrain its ``clk``, the name the net keeps through synthesis.
     """
-    m.domains.sync = ClockDomain("sync")
+    m.domains.sync = sync = ClockDomain("sync")
     m.domains.pll_por = ClockDomain("pll_por", reset_less=True, local=True)
-    m.d.comb += [ClockSignal("sync").eq(clk), ClockSignal("pll_por").eq(clk)]
+    m.d.comb += [sync.clk.eq(clk), ClockSignal("pll_por").eq(clk)]
     timer = Signal(range(hold_cycles + 1))
     ready = Signal()
     with m.If(~lock):
@@ -143,3 +148,4 @@ def pll_domain(m, clk, lock, *, hold_cycles):
     with m.Else():
         m.d.pll_por += timer.eq(timer + 1)
     m.submodules.reset_sync = ResetSynchronizer(~ready, domain="sync")
+    return sync

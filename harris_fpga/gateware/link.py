@@ -19,7 +19,8 @@ from .uart import UARTByte, UARTReceiver, UARTTransmitter
 __all__ = [
     "SYNC", "TAG_START", "TAG_CORNER", "TAG_END",
     "STATUS_TIMEOUT", "STATUS_OVERRUN", "STATUS_FRAMING",
-    "FrameStart", "FrameSummary", "FrameParser", "RecordSerializer", "SerialDetector",
+    "FrameStart", "FrameSummary", "FrameParser", "RecordSerializer", "StreamLatch",
+    "SerialDetector",
 ]
 
 SYNC = b"HRIS"
@@ -335,11 +336,40 @@ class RecordSerializer(wiring.Component):
         return m
 
 
+class StreamLatch(wiring.Component):
+    """A one-item stream register whose ``ready`` is a flip-flop.
+
+    It takes at most one item every other cycle, which costs nothing behind the detector (its
+    corner records are sparse), and it stops the combinational ready path of the serializer and
+    the transmitter from adding to the detector's own.
+
+    Parameters
+    ----------
+    shape : shape-castable
+        The payload.
+    """
+
+    def __init__(self, shape):
+        super().__init__({
+            "i": In(stream.Signature(shape)),
+            "o": Out(stream.Signature(shape)),
+        })
+
+    def elaborate(self, platform):
+        m = Module()
+        m.d.comb += self.i.ready.eq(~self.o.valid)
+        with m.If(self.o.valid & self.o.ready):
+            m.d.sync += self.o.valid.eq(0)
+        with m.If(self.i.valid & self.i.ready):
+            m.d.sync += [self.o.valid.eq(1), self.o.payload.eq(self.i.payload)]
+        return m
+
+
 class SerialDetector(wiring.Component):
     """A :class:`~.core.HarrisDetector` fed and read over one UART.
 
-    UART receiver → receive buffer → :class:`FrameParser` → detector → :class:`RecordSerializer`
-    → UART transmitter. The receive buffer absorbs the input while the detector waits, either
+    UART receiver → receive buffer → :class:`FrameParser` → detector → :class:`StreamLatch` →
+    :class:`RecordSerializer` → UART transmitter. The receive buffer absorbs the input while the detector waits, either
     between frames or while the transmitter is behind on a burst of corners.
 
     Parameters
@@ -420,6 +450,7 @@ class SerialDetector(wiring.Component):
         m.submodules.parser = parser = FrameParser(max_width=cfg.max_width,
                                                    idle_cycles=self._idle_cycles)
         m.submodules.detector = detector = self._detector
+        m.submodules.latch = latch = StreamLatch(Corner)
         m.submodules.serializer = serializer = RecordSerializer(config=cfg)
         m.submodules.tx = tx = self._tx
 
@@ -437,7 +468,8 @@ class SerialDetector(wiring.Component):
         wiring.connect(m, parser.o, detector.i)
         wiring.connect(m, parser.start, serializer.start)
         wiring.connect(m, parser.summary, serializer.summary)
-        wiring.connect(m, detector.corners, serializer.corners)
+        wiring.connect(m, detector.corners, latch.i)
+        wiring.connect(m, latch.o, serializer.corners)
         wiring.connect(m, serializer.o, tx.i)
 
         # Status for LEDs.

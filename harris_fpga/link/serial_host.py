@@ -26,7 +26,8 @@ class SerialLink:
     Parameters
     ----------
     port : str
-        Serial device, e.g. ``/dev/ttyUSB1`` (the iCEBreaker's and ULX3S's FTDI UART).
+        Serial device, e.g. ``/dev/ttyUSB1`` (the iCEBreaker's and ULX3S's FTDI UART), or any
+        pyserial URL (``socket://host:port``, ``rfc2217://…``).
     baud : int
         Must match the bitstream's rate.
     timeout : float
@@ -39,7 +40,7 @@ class SerialLink:
     """
 
     def __init__(self, port, *, baud, timeout=5.0):
-        self._port = serial.Serial(port, baudrate=baud, timeout=0.02)
+        self._port = serial.serial_for_url(port, baudrate=baud, timeout=0.02)
         self._timeout = timeout
         self._port.reset_input_buffer()
 

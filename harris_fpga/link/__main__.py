@@ -1,0 +1,214 @@
+"""``python -m harris_fpga.link``: detect corners on a board over its UART, or on a simulated one.
+
+    python -m harris_fpga.link --port /dev/ttyUSB1 IMAGE --out DIR
+    python -m harris_fpga.link --sim IMAGE --out DIR
+
+Writes ``corners.csv`` (header ``x,y,score``), ``overlay.png`` and ``report.json`` into DIR,
+all or none. The corners are checked against the golden model run with the board's own
+parameters, which every frame's start record carries.
+"""
+
+import argparse
+import csv
+import io
+import json
+import os
+import sys
+from fractions import Fraction
+
+import numpy as np
+import serial
+from tqdm import tqdm
+
+from ..config import HarrisConfig
+from ..image import ImageError, load_gray
+from ..model import harris_stages
+from ..outputs import config_dict, overlay_image, temporary_sibling
+from .protocol import MAX_THRESHOLD, encode_frame, pixel_crc
+from .serial_host import LinkTimeout, SerialLink
+from .simlink import SIM_BAUD, SIM_CLK_FREQ, SimulatedLink
+
+#: Files written into the output directory.
+OUTPUT_FILES = ("corners.csv", "overlay.png", "report.json")
+
+
+class _Parser(argparse.ArgumentParser):
+    """Errors are one line on stderr and exit code 2."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def _arguments():
+    parser = _Parser(prog="python -m harris_fpga.link",
+                     description="Send an image to the Harris detector over a UART (a board's, "
+                                 "or a simulated one) and save the corners it returns.")
+    where = parser.add_mutually_exclusive_group(required=True)
+    where.add_argument("--port", help="serial port of the board, e.g. /dev/ttyUSB1")
+    where.add_argument("--sim", action="store_true",
+                       help="simulate the board top, UART included, in Amaranth's simulator")
+    parser.add_argument("image", metavar="IMAGE", help="image file (any format Pillow reads)")
+    parser.add_argument("--out", required=True, metavar="DIR", help="output directory")
+    parser.add_argument("--threshold", type=int, default=0,
+                        help="corner threshold in score units (default 0)")
+    parser.add_argument("--frames", type=int, default=1,
+                        help="send the image this many times, to measure the frame rate")
+    parser.add_argument("--baud", type=int, default=3_000_000,
+                        help="UART rate of the bitstream (default %(default)s)")
+    parser.add_argument("--timeout", type=float, default=5.0,
+                        help="seconds of silence from the board before giving up (default 5)")
+    parser.add_argument("--gaussian", type=int, choices=(3, 5), default=5,
+                        help="with --sim: Gaussian window (default 5)")
+    parser.add_argument("--max-width", type=int,
+                        help="with --sim: longest line the design holds (default: the image's)")
+    return parser
+
+
+def _fail(parser, message, code=2):
+    print(f"{parser.prog}: error: {message}", file=sys.stderr)
+    return code
+
+
+def _write_outputs(out_dir, payloads):
+    """Write every payload to a temporary sibling first, then rename them all into place."""
+    os.makedirs(out_dir, exist_ok=True)
+    temps = {}
+    try:
+        for name, payload in payloads.items():
+            fd, temps[name] = temporary_sibling(os.path.join(out_dir, name))
+            with os.fdopen(fd, "wb") as f:
+                f.write(payload)
+    except BaseException:
+        for path in temps.values():
+            os.unlink(path)
+        raise
+    for name, temp in temps.items():
+        os.replace(temp, os.path.join(out_dir, name))
+
+
+def _corners_csv(corners):
+    text = io.StringIO()
+    writer = csv.writer(text, lineterminator="\n")
+    writer.writerow(("x", "y", "score"))
+    writer.writerows(corners.tolist())
+    return text.getvalue().encode()
+
+
+def _model_corners(gray, config):
+    stages = harris_stages(gray, config)
+    ys, xs = np.nonzero(stages["mask"])
+    return np.stack([xs, ys, stages["score"][ys, xs]], axis=1)
+
+
+def _run_sim(args, gray, frame_bytes):
+    height, width = gray.shape
+    config = HarrisConfig(max_width=args.max_width or width, gaussian=args.gaussian)
+    if width > config.max_width:
+        raise ValueError(f"the image is {width} pixels wide; the design holds {config.max_width}")
+    link = SimulatedLink(config)
+    total = len(frame_bytes) * args.frames
+    with tqdm(total=total, unit="B", unit_scale=True, desc="simulating",
+              file=sys.stderr, disable=None) as bar:
+        def progress(sent):
+            bar.update(sent - bar.n)
+        frames, cycles, received = link.run([frame_bytes] * args.frames, frames=args.frames,
+                                            progress=progress)
+    seconds = cycles / SIM_CLK_FREQ
+    details = dict(mode="sim", clock_hz=SIM_CLK_FREQ, baud=SIM_BAUD, cycles=cycles,
+                   bytes_received=len(received), wall_s=round(link.wall_s, 3))
+    return frames, seconds, details
+
+
+def _run_serial(args, gray, frame_bytes):
+    height, width = gray.shape
+    with SerialLink(args.port, baud=args.baud, timeout=args.timeout) as link:
+        # A 2×2 frame first: its start record says what the bitstream holds.
+        probe, _, _ = link.exchange(encode_frame(np.zeros((2, 2), np.uint8), 0))
+        if probe.start is None:
+            raise LinkTimeout("the board's first reply was damaged; try again")
+        if width > probe.start.max_width:
+            raise ValueError(f"the image is {width} pixels wide; the board holds "
+                             f"{probe.start.max_width}")
+        frames, seconds, received = [], 0.0, 0
+        for _ in range(args.frames):
+            frame, elapsed, count = link.exchange(frame_bytes)
+            frames.append(frame)
+            seconds += elapsed
+            received += count
+    details = dict(mode="serial", port=args.port, baud=args.baud, bytes_received=received)
+    return frames, seconds, details
+
+
+def main(argv=None):
+    parser = _arguments()
+    args = parser.parse_args(argv)
+    if args.frames < 1:
+        return _fail(parser, f"--frames must be at least 1, not {args.frames}")
+    if not 0 <= args.threshold <= MAX_THRESHOLD:
+        return _fail(parser, f"--threshold must be in 0..{MAX_THRESHOLD}, not {args.threshold}")
+    if args.max_width is not None and not 2 <= args.max_width <= 0xFFFF:
+        return _fail(parser, f"--max-width must be in 2..65535, not {args.max_width}")
+    if args.timeout <= 0:
+        return _fail(parser, f"--timeout must be positive, not {args.timeout}")
+    try:
+        gray = load_gray(args.image)
+    except ImageError as e:
+        return _fail(parser, str(e))
+    height, width = gray.shape
+    if width > 0xFFFF or height > 0xFFFF:
+        return _fail(parser, f"{args.image}: {width}×{height} is larger than a frame can be")
+    frame_bytes = encode_frame(gray, args.threshold)
+
+    try:
+        if args.sim:
+            frames, seconds, details = _run_sim(args, gray, frame_bytes)
+        else:
+            frames, seconds, details = _run_serial(args, gray, frame_bytes)
+    except ValueError as e:
+        return _fail(parser, str(e))
+    except serial.SerialException as e:
+        return _fail(parser, f"cannot use {args.port}: {e}")
+    except LinkTimeout as e:
+        return _fail(parser, str(e), code=1)
+
+    expected_crc = pixel_crc(gray)
+    for n, frame in enumerate(frames):
+        problems = frame.problems(expected_crc)
+        if problems:
+            return _fail(parser, f"frame {n + 1} came back bad: {'; '.join(problems)}", code=1)
+
+    start = frames[-1].start
+    config = HarrisConfig(max_width=start.max_width, gaussian=start.gaussian,
+                          k=Fraction(start.k_num, 2 ** start.k_shift), threshold=args.threshold)
+    corners = frames[-1].corners
+    model = _model_corners(gray, config)
+    report = dict(
+        width=width, height=height,
+        config=config_dict(config),
+        corners=int(len(corners)),
+        frames=len(frames),
+        seconds=round(seconds, 6),
+        frame_rate_fps=round(len(frames) / seconds, 3),
+        bit_exact=bool(np.array_equal(corners, model)),
+        link=details,
+    )
+    buffer = io.BytesIO()
+    overlay_image(gray, corners).save(buffer, format="PNG")
+    try:
+        _write_outputs(args.out, {
+            "corners.csv": _corners_csv(corners),
+            "overlay.png": buffer.getvalue(),
+            "report.json": (json.dumps(report, indent=2) + "\n").encode(),
+        })
+    except OSError as e:
+        return _fail(parser, f"cannot write to {args.out}: {e.strerror or e}")
+    print(f"{len(corners)} corners in a {width}×{height} frame, "
+          f"{report['frame_rate_fps']:g} frames/s over the link"
+          f"{' (simulated time)' if args.sim else ''}; "
+          f"{'identical to' if report['bit_exact'] else 'DIFFERENT from'} the golden model; "
+          f"written to {args.out}")
+    return 0 if report["bit_exact"] else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

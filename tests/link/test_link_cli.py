@@ -1,0 +1,158 @@
+import csv
+import json
+import socket
+import struct
+import subprocess
+import sys
+import threading
+
+import numpy as np
+import pytest
+from PIL import Image
+from skimage import data
+
+from harris_fpga import HarrisConfig
+from harris_fpga.link.__main__ import main
+from harris_fpga.link.protocol import HEADER_SIZE, SYNC, crc16
+from harris_fpga.model import harris_stages
+
+
+def _model_corners(gray, config):
+    stages = harris_stages(gray, config)
+    ys, xs = np.nonzero(stages["mask"])
+    return np.stack([xs, ys, stages["score"][ys, xs]], axis=1)
+
+
+@pytest.fixture
+def crop(tmp_path):
+    gray = np.ascontiguousarray(data.camera()[100:118, 200:222])
+    path = tmp_path / "crop.png"
+    Image.fromarray(gray).save(path)
+    return gray, path
+
+
+class SoftwareBoard:
+    """A board stand-in on a local TCP port, answering frames as the protocol says, from the
+    golden model; pyserial reaches it through a ``socket://`` URL."""
+
+    def __init__(self, config):
+        self.config = config
+        self.server = socket.create_server(("127.0.0.1", 0))
+        self.url = f"socket://127.0.0.1:{self.server.getsockname()[1]}"
+        self.frames = 0
+        threading.Thread(target=self._serve, daemon=True).start()
+
+    def _records(self, width, height, threshold, pixels):
+        gray = np.frombuffer(pixels, dtype=np.uint8).reshape(height, width)
+        cfg = self.config
+        corners = _model_corners(gray, HarrisConfig(max_width=cfg.max_width,
+                                                    gaussian=cfg.gaussian, k=cfg.k,
+                                                    threshold=threshold))
+        body = struct.pack("<BHHHBHB", 0x53, width, height, cfg.max_width, cfg.gaussian,
+                           cfg.k_num, cfg.k_shift)
+        for x, y, score in corners.tolist():
+            body += struct.pack("<BHHi", 0x43, x, y, score)
+        body += struct.pack("<BIBH", 0x45, len(corners), 0, crc16(pixels))
+        return body + struct.pack("<H", crc16(body))
+
+    def _serve(self):
+        conn, _ = self.server.accept()
+        buffer = b""
+        with conn:
+            while True:
+                chunk = conn.recv(65536)
+                if not chunk:
+                    return
+                buffer += chunk
+                while len(buffer) >= HEADER_SIZE and buffer.startswith(SYNC):
+                    width, height, threshold = struct.unpack("<HHI", buffer[4:12])
+                    size = HEADER_SIZE + width * height
+                    if len(buffer) < size:
+                        break
+                    conn.sendall(self._records(width, height, threshold, buffer[14:size]))
+                    self.frames += 1
+                    buffer = buffer[size:]
+
+
+def _run(args, capsys):
+    try:
+        code = main([str(a) for a in args])
+    except SystemExit as e:    # argparse's own errors
+        code = e.code
+    return code, capsys.readouterr()
+
+
+def test_sim_outputs_match_the_model(crop, tmp_path, capsys):
+    gray, path = crop
+    out = tmp_path / "out"
+    code, io = _run(["--sim", path, "--out", out, "--gaussian", "3", "--threshold", "1000"],
+                    capsys)
+    assert code == 0, io.err
+    report = json.loads((out / "report.json").read_text())
+    config = HarrisConfig(**report["config"])
+    assert config == HarrisConfig(max_width=22, gaussian=3, threshold=1000)
+    assert report["config"]["k"] == "13/256"
+    assert report["bit_exact"] is True
+    assert report["link"]["mode"] == "sim" and report["frame_rate_fps"] > 0
+    with open(out / "corners.csv") as f:
+        rows = list(csv.reader(f))
+    assert rows[0] == ["x", "y", "score"]
+    expected = _model_corners(gray, config)
+    assert len(expected) > 0
+    assert [list(map(int, r)) for r in rows[1:]] == expected.tolist()
+    assert report["corners"] == len(expected)
+    assert Image.open(out / "overlay.png").size == (22, 18)
+
+
+def test_serial_path_against_a_software_board(crop, tmp_path, capsys):
+    gray, path = crop
+    board = SoftwareBoard(HarrisConfig(max_width=64, gaussian=5))
+    out = tmp_path / "out"
+    code, io = _run(["--port", board.url, path, "--out", out, "--frames", "2"], capsys)
+    assert code == 0, io.err
+    assert board.frames == 3   # the probe, then the image twice
+    report = json.loads((out / "report.json").read_text())
+    assert report["config"] == {"max_width": 64, "gaussian": 5, "k": "13/256", "threshold": 0}
+    assert report["frames"] == 2 and report["bit_exact"] is True
+    assert report["link"]["mode"] == "serial"
+    assert "frames/s over the link" in io.out
+
+
+def test_serial_refuses_an_image_wider_than_the_board(crop, tmp_path, capsys):
+    _, path = crop
+    board = SoftwareBoard(HarrisConfig(max_width=16, gaussian=3))
+    code, io = _run(["--port", board.url, path, "--out", tmp_path / "out"], capsys)
+    assert code == 2
+    assert io.err.strip() == ("python -m harris_fpga.link: error: the image is 22 pixels wide; "
+                              "the board holds 16")
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("make_args, message", [
+    (lambda p, t: ["--sim", t / "missing.png"], "no such file"),
+    (lambda p, t: ["--sim", t / "empty.png"], "the file is empty"),
+    (lambda p, t: ["--sim", p, "--max-width", "8"], "the image is 22 pixels wide; the design"),
+    (lambda p, t: ["--sim", p, "--threshold", "-1"], "--threshold must be in 0..2147483647"),
+    (lambda p, t: ["--sim", p, "--frames", "0"], "--frames must be at least 1"),
+    (lambda p, t: ["--port", t / "no-such-tty", p], "cannot use"),
+    (lambda p, t: [p], "one of the arguments --port --sim is required"),
+])
+def test_bad_input_is_one_line_exit_2_and_leaves_outputs_alone(crop, tmp_path, capsys,
+                                                              make_args, message):
+    _, path = crop
+    (tmp_path / "empty.png").write_bytes(b"")
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "corners.csv").write_text("previous run\n")
+    code, io = _run(make_args(path, tmp_path) + ["--out", out], capsys)
+    assert code == 2
+    lines = io.err.strip().splitlines()
+    assert len(lines) == 1 and message in lines[0], io.err
+    assert (out / "corners.csv").read_text() == "previous run\n"
+    assert sorted(p.name for p in out.iterdir()) == ["corners.csv"]
+
+
+def test_module_entry_point(tmp_path):
+    result = subprocess.run([sys.executable, "-m", "harris_fpga.link", "--help"],
+                            capture_output=True, text=True, check=True)
+    assert "--port" in result.stdout and "--sim" in result.stdout

@@ -1,0 +1,100 @@
+import struct
+
+import numpy as np
+import pytest
+from amaranth.lib.crc.catalog import CRC16_CCITT_FALSE
+
+from harris_fpga.link.protocol import (STATUS_OVERRUN, STATUS_TIMEOUT, ProtocolError,
+                                       RecordDecoder, StartRecord, crc16, encode_frame,
+                                       encode_header, pixel_crc)
+
+
+def _board_bytes(width, height, corners, *, status=0, pcrc=0x1234, config=(640, 3, 13, 8)):
+    """The records a board sends for one frame, packed field by field as documented."""
+    body = struct.pack("<BHHHBHB", 0x53, width, height, *config)
+    for x, y, score in corners:
+        body += struct.pack("<BHHi", 0x43, x, y, score)
+    body += struct.pack("<BIBH", 0x45, len(corners), status, pcrc)
+    return body + struct.pack("<H", crc16(body))
+
+
+def test_crc_is_ccitt_false_as_the_gateware_computes_it():
+    data = bytes(range(256)) * 3
+    assert crc16(data) == CRC16_CCITT_FALSE(data_width=8).compute(data)
+    assert crc16(b"123456789") == 0x29B1   # the catalogue's check value
+
+
+def test_header_bytes():
+    header = encode_header(640, 480, 70_000)
+    assert header[:4] == b"HRIS"
+    assert header[4:12] == bytes([0x80, 0x02, 0xE0, 0x01, 0x70, 0x11, 0x01, 0x00])
+    assert header[12:] == struct.pack("<H", crc16(header[4:12]))
+    assert len(header) == 14
+
+
+def test_frame_is_header_then_raster_pixels():
+    gray = np.arange(12, dtype=np.uint8).reshape(3, 4)
+    frame = encode_frame(gray, 5)
+    assert frame[:14] == encode_header(4, 3, 5)
+    assert frame[14:] == bytes(range(12))
+    assert pixel_crc(gray) == crc16(bytes(range(12)))
+
+
+@pytest.mark.parametrize("args, message", [
+    ((0, 4, 0), "1 to 65535 pixels each way"),
+    ((4, 70000, 0), "1 to 65535 pixels each way"),
+    ((4, 4, -1), r"threshold must be in 0..2147483647"),
+    ((4, 4, 2 ** 31), r"threshold must be in 0..2147483647"),
+])
+def test_header_refuses_fields_that_do_not_fit(args, message):
+    with pytest.raises(ProtocolError, match=message):
+        encode_header(*args)
+
+
+def test_frame_refuses_anything_but_2d_uint8():
+    with pytest.raises(ProtocolError, match="2-D uint8"):
+        encode_frame(np.zeros((4, 4), dtype=np.uint16), 0)
+    with pytest.raises(ProtocolError, match="2-D uint8"):
+        encode_frame(np.zeros(16, dtype=np.uint8), 0)
+
+
+def test_decoder_reads_frames_fed_in_any_pieces():
+    corners = [(1, 2, 300), (639, 479, -7), (0, 65535, 2 ** 31 - 1)]
+    stream = _board_bytes(640, 480, corners) + _board_bytes(8, 8, [], status=STATUS_TIMEOUT)
+    whole = RecordDecoder().feed(stream)
+    decoder = RecordDecoder()
+    pieces = [f for i in range(len(stream)) for f in decoder.feed(stream[i:i + 1])]
+    for frames in (whole, pieces):
+        first, second = frames
+        assert first.start == StartRecord(640, 480, 640, 3, 13, 8)
+        assert first.corners.tolist() == [list(c) for c in corners]
+        assert (first.count, first.status, first.pixel_crc, first.crc_ok) == (3, 0, 0x1234, True)
+        assert first.problems(0x1234) == []
+        assert second.corners.shape == (0, 3)
+        assert second.problems() == ["the pixels stopped coming (padded)"]
+
+
+def test_decoder_skips_noise_and_flags_damage():
+    good = _board_bytes(16, 16, [(3, 4, 5)])
+    damaged = bytearray(good)
+    damaged[13] ^= 0x01    # inside the corner record
+    frames = RecordDecoder().feed(b"\x00\xff" + bytes(damaged) + good)
+    assert frames[0].skipped == 2
+    assert frames[0].problems() == ["its record CRC does not match"]
+    assert frames[1].problems() == []
+
+
+def test_problems_name_every_reason():
+    stream = _board_bytes(16, 16, [(3, 4, 5)], status=STATUS_OVERRUN | 4)
+    start_lost = stream[11:]
+    frame, = RecordDecoder().feed(start_lost)
+    assert frame.problems(0x4321) == [
+        "its start record was lost",
+        "its record CRC does not match",
+        "the board lost bytes (receive overrun)",
+        "a byte arrived without its stop bit",
+        "the pixels the board received differ from those sent",
+    ]
+    lying = bytearray(_board_bytes(16, 16, [(3, 4, 5)]))
+    frame, = RecordDecoder().feed(bytes(lying[:11]) + bytes(lying[20:]))   # a C record lost
+    assert "0 corner records received, 1 announced" in frame.problems()
