@@ -259,6 +259,13 @@ def compile_model(config, cache_dir=None):
 
 def _build(config, exe, env, flags, models, final):
     """Compile the design into ``final``, built aside and renamed so it appears complete."""
+    # Verilator is a Perl script that writes C++ and runs make on it: say up front what is
+    # missing rather than fail deep inside the build.
+    missing = [tool for tool in ("perl", "make", "c++")
+               if shutil.which(tool, path=env.get("PATH")) is None]
+    if missing:
+        raise RuntimeError(f"the Verilator backend needs {', '.join(missing)} "
+                           f"(on Debian: apt-get install perl make g++)")
     work = Path(tempfile.mkdtemp(prefix=".build-", dir=models))
     try:
         (work / "bench.v").write_text(_design_verilog(config))
@@ -270,7 +277,9 @@ def _build(config, exe, env, flags, models, final):
         started = time.perf_counter()
         done = subprocess.run(command, cwd=work, env=env, capture_output=True, text=True)
         if done.returncode != 0:
-            raise RuntimeError(f"Verilator build failed:\n{done.stdout}\n{done.stderr}")
+            # First line for a command line to print, then the whole log for a developer.
+            last = (done.stderr.strip().splitlines() or ["no output"])[-1]
+            raise RuntimeError(f"the Verilator build failed: {last}\n{done.stdout}\n{done.stderr}")
         (work / "obj" / "harness").rename(work / "harness")
         shutil.rmtree(work / "obj")
         (work / "build_seconds.txt").write_text(f"{time.perf_counter() - started:.3f}\n")

@@ -161,3 +161,10 @@ def test_rejects_bad_arguments(change, message, tmp_path):
     with pytest.raises(ValueError, match=message):
         run_verilator(args.pop("gray"), CONFIG, cache_dir=tmp_path, **args)
     assert not any(tmp_path.iterdir())        # rejected before anything was built
+
+
+def test_missing_build_tools_are_named(tmp_path, monkeypatch):
+    monkeypatch.setattr("harris_fpga.sim.verilator.shutil.which", lambda tool, path=None: None)
+    with pytest.raises(RuntimeError, match=r"needs perl, make, c\+\+"):
+        compile_model(HarrisConfig(max_width=24), tmp_path)
+    assert not [p for p in (tmp_path / "verilator").iterdir() if p.is_dir()]
