@@ -132,6 +132,36 @@ def test_verilator_full_frame(tmp_path, capsys, monkeypatch):
     assert report["cycles_per_pixel"] < 1.1
 
 
+def test_mismatch_is_reported(tmp_path, crop_png, capsys, monkeypatch):
+    def corrupted(gray, config, args, progress):
+        from harris_fpga.sim import simulate
+        result = simulate(gray, config, progress=progress)
+        result.stages["gxy"][3, 5] += 1
+        return result
+
+    monkeypatch.setattr(cli, "_simulate", corrupted)
+    out = tmp_path / "out"
+    code, stdout, stderr = run([crop_png, "--out", out, "--viewer", "none"], capsys)
+    assert code == 1
+    assert "differs from the golden model in: gxy" in stderr.splitlines()[-1]
+    assert "bit exact against the golden model: NO" in stdout
+    assert json.loads((out / "report.json").read_text())["bit_exact"] is False
+
+
+def test_web_viewer_serves_and_exits(tmp_path, crop_png):
+    with socket.socket() as a, socket.socket() as b:
+        a.bind(("127.0.0.1", 0))
+        b.bind(("127.0.0.1", 0))
+        web, grpc = a.getsockname()[1], b.getsockname()[1]
+    done = subprocess.run([sys.executable, "-m", "harris_fpga.sim", crop_png, "--viewer", "web",
+                           "--web-port", str(web), "--grpc-port", str(grpc), "--serve-seconds",
+                           "0", "--out", tmp_path / "out"], capture_output=True, text=True,
+                          timeout=300)
+    assert done.returncode == 0, done.stderr
+    url = f"http://127.0.0.1:{web}/?url=rerun%2Bhttp%3A%2F%2F127.0.0.1%3A{grpc}%2Fproxy"
+    assert f"Dashboard: {url}" in done.stdout and f"Serving the dashboard at {url}" in done.stdout
+
+
 def test_interrupted_run_writes_nothing(tmp_path, crop_png, capsys, monkeypatch):
     out, rrd = tmp_path / "out", tmp_path / "run.rrd"
     out.mkdir()
