@@ -262,15 +262,14 @@ def _run(args):
     print(f"bit exact against the golden model: {'yes' if not mismatches else 'NO'}")
     print(f"wrote {os.path.join(args.out, '')}{{corners.csv,stages.npz,overlay.png,report.json}}"
           + (f" and {args.save_rrd}" if args.save_rrd else ""))
+    if mismatches:
+        print(f"error: the hardware differs from the golden model in: {', '.join(mismatches)}",
+              file=sys.stderr, flush=True)
     if dashboard is not None:
         if viewer == "web":
             _serve(dashboard, args.serve_seconds)
         dashboard.close()
-    if mismatches:
-        print(f"error: the hardware differs from the golden model in: {', '.join(mismatches)}",
-              file=sys.stderr)
-        return 1
-    return 0
+    return 1 if mismatches else 0
 
 
 def main(argv=None):
