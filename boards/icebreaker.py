@@ -57,8 +57,8 @@ class ICEBreakerTop(Elaboratable):
             i_PACKAGEPIN=clk12.io, i_RESETB=1, i_BYPASS=0,
             o_PLLOUTGLOBAL=clk, o_LOCK=lock,
         )
-        sync = pll_domain(m, clk, lock, hold_cycles=int(15e-6 * self.pll.f_out))
-        platform.add_clock_constraint(sync.clk, self.pll.f_out)
+        # nextpnr derives the core clock's constraint from the oscillator's through the PLL.
+        pll_domain(m, clk, lock, hold_cycles=int(15e-6 * self.pll.f_out))
 
         m.submodules.link = link = self.link
         uart = platform.request("uart", 0, dir={"rx": "-", "tx": "-"})

@@ -72,8 +72,8 @@ class ULX3STop(Elaboratable):
             i_PLLWAKESYNC=0, i_ENCLKOP=0,
             o_CLKOP=clk, o_LOCK=lock,
         )
-        sync = pll_domain(m, clk, lock, hold_cycles=int(15e-6 * pll.f_out))
-        platform.add_clock_constraint(sync.clk, pll.f_out)
+        # nextpnr derives the core clock's constraint from the oscillator's through the PLL.
+        pll_domain(m, clk, lock, hold_cycles=int(15e-6 * pll.f_out))
 
         m.submodules.link = link = self.link
         uart = platform.request("uart", 0, dir="-")

@@ -131,10 +131,6 @@ def pll_domain(m, clk, lock, *, hold_cycles):
         The PLL's lock output.
     hold_cycles : int
 
-    Returns
-    -------
-    ClockDomain
-        The ``sync`` domain; constrain its ``clk``, the name the net keeps through synthesis.
     """
     m.domains.sync = sync = ClockDomain("sync")
     m.domains.pll_por = ClockDomain("pll_por", reset_less=True, local=True)
@@ -148,4 +144,3 @@ def pll_domain(m, clk, lock, *, hold_cycles):
     with m.Else():
         m.d.pll_por += timer.eq(timer + 1)
     m.submodules.reset_sync = ResetSynchronizer(~ready, domain="sync")
-    return sync

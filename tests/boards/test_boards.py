@@ -1,0 +1,135 @@
+import importlib.util
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+from types import SimpleNamespace
+
+import pytest
+
+from harris_fpga.bitstream import board_main
+from harris_fpga.bitstream.clocks import ecp5_pll, ice40_pll
+from harris_fpga.bitstream.report import parse_nextpnr
+from harris_fpga.bitstream.toolchain import TOOLS, use_yowasp_where_missing
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _board(name):
+    spec = importlib.util.spec_from_file_location(f"board_{name}", ROOT / "boards" / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def _args(module, **overrides):
+    return SimpleNamespace(**({k: v for k, v in module.DEFAULTS.items()} | overrides))
+
+
+# Elaboration and build scripts, without running the toolchain.
+
+def test_icebreaker_smoke():
+    board = _board("icebreaker")
+    platform, top, config, clock_hz = board.make_top(_args(board))
+    plan = platform.build(top, "top", do_build=False, synth_opts="-dsp")
+    files = plan.files
+    assert "synth_ice40 -dsp" in files["top.ys"]
+    assert "SB_PLL40_PAD" in files["top.il"]
+    pcf = files["top.pcf"]
+    assert "set_io uart_0__rx__io 6" in pcf and "set_io uart_0__tx__io 9" in pcf
+    assert "set_frequency clk12_0__io 12.0" in pcf   # the PLL output's is derived from it
+    assert (config.max_width, config.gaussian, clock_hz) == (640, 3, 60e6)
+
+
+@pytest.mark.parametrize("variant", ["12F", "25F", "45F", "85F"])
+def test_ulx3s_smoke(variant):
+    board = _board("ulx3s")
+    platform, top, config, clock_hz = board.make_top(_args(board, variant=variant))
+    plan = platform.build(top, "top", do_build=False)
+    assert platform.device == f"LFE5U-{variant}"
+    assert "EHXPLLL" in plan.files["top.il"]
+    lpf = plan.files["top.lpf"]
+    assert 'LOCATE COMP "uart_0__rx__io" SITE "M1"' in lpf
+    assert 'FREQUENCY PORT "clk25_0__io" 25000000.0 HZ' in lpf
+    assert (config.max_width, config.gaussian, clock_hz) == (1920, 5, 150e6)
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--out", "x", "--gaussian", "4"], "argument --gaussian: invalid choice: 4"),
+    (["--out", "x", "--clock-mhz", "900"], "An iCE40 PLL cannot make 900 MHz from 12 MHz"),
+    (["--out", "x", "--baud", "25000000"], "Baud rate 25000000 is 20.0% off at 60000000.0 Hz"),
+    (["--out", "x", "--max-width", "1"], "max_width must be an integer of at least 2"),
+    ([], "the following arguments are required: --out"),
+])
+def test_board_command_line_errors(argv, message, capsys, tmp_path):
+    board = _board("icebreaker")
+    with pytest.raises(SystemExit) as exit_info:
+        board_main(board="icebreaker", make_top=board.make_top, defaults=board.DEFAULTS,
+                   argv=argv)
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and message in err[0], err
+
+
+# PLL settings.
+
+@pytest.mark.parametrize("f_out", [48e6, 50e6, 60e6, 66e6])
+def test_ice40_pll(f_out):
+    pll = ice40_pll(12e6, f_out)
+    assert abs(pll.f_out - f_out) <= 0.01 * f_out
+    assert 10e6 <= 12e6 / (pll.divr + 1) <= 133e6
+    assert 533e6 <= 12e6 / (pll.divr + 1) * (pll.divf + 1) <= 1066e6
+
+
+@pytest.mark.parametrize("f_out", [100e6, 125e6, 150e6, 200e6])
+def test_ecp5_pll(f_out):
+    pll = ecp5_pll(25e6, f_out)
+    assert pll.f_out == f_out
+    assert 400e6 <= pll.f_out * pll.clkop_div <= 800e6
+
+
+def test_pll_out_of_range():
+    with pytest.raises(ValueError, match="An iCE40 PLL cannot make 5 MHz from 12 MHz"):
+        ice40_pll(12e6, 5e6)
+    with pytest.raises(ValueError, match="An ECP5 PLL cannot make 900 MHz"):
+        ecp5_pll(25e6, 900e6)
+    with pytest.raises(ValueError, match="PLL output frequency must be a positive number"):
+        ecp5_pll(25e6, 0)
+
+
+def test_yowasp_fills_in_only_missing_tools():
+    environ = {"YOSYS": "/opt/no/such/yosys"}
+    resolved = use_yowasp_where_missing(environ)
+    assert environ["YOSYS"] == "/opt/no/such/yosys" and resolved["YOSYS"] is None
+    for var, (system, yowasp) in TOOLS.items():
+        if var == "YOSYS":
+            continue
+        if shutil.which(system):
+            assert var not in environ and resolved[var] == system
+        elif yowasp is not None:
+            assert environ[var] == yowasp and resolved[var] == yowasp
+        else:
+            assert var not in environ and resolved[var] is None
+
+
+# The real iCEBreaker build.
+
+@pytest.mark.slow
+def test_icebreaker_build_meets_timing(tmp_path):
+    out = tmp_path / "icebreaker"
+    result = subprocess.run([sys.executable, "boards/icebreaker.py", "--out", str(out)],
+                            cwd=ROOT, capture_output=True, text=True)
+    assert result.returncode == 0, result.stderr[-2000:]
+    report = json.loads((out / "report.json").read_text())
+    assert report["board"] == "icebreaker" and report["device"] == "iCE40UP5K-SG48"
+    assert report["timing_met"] is True and report["fmax_mhz"] >= report["clock_mhz"] == 60.0
+    for key in ("luts", "ffs", "brams", "dsps"):
+        assert 0 < report[key]["used"] <= report[key]["available"]
+    assert report["brams"]["available"] == 30 and report["dsps"]["available"] == 8
+    assert Path(report["bitstream"]).stat().st_size > 100_000
+    # The report agrees with nextpnr's own files.
+    build = out / "build"
+    parsed = parse_nextpnr(build / "top.report.json", build / "top.tim", family="ice40")
+    assert parsed["fmax_mhz"] == report["fmax_mhz"]
+    assert "timing met" in result.stdout
