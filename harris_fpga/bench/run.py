@@ -109,8 +109,10 @@ def _machine():
             versions[package] = metadata.version(package)
         except metadata.PackageNotFoundError:
             versions[package] = None
+    # Other work on the machine slows every timed figure; the load says how busy it was.
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
     return dict(cpu=cpu, cores=os.cpu_count(), system=platform.platform(),
-                python=platform.python_version(), packages=versions)
+                python=platform.python_version(), packages=versions, load_average_at_start=load)
 
 
 def _boards(plan, boards_dir, log):
