@@ -381,6 +381,7 @@ class _Capture:
 
     def result(self, *, partial=False):
         rows = np.concatenate(self.records) if self.records else np.zeros((0, 6), np.int64)
+        self.records = [rows]      # joined once: progress asks for this after every row
         if not partial:
             self._check_framing(rows)
         found = rows[:, 3] == 1
