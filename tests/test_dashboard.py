@@ -129,18 +129,18 @@ def _record(path, gray, model, *, keep=True):
     return final
 
 
-def _rows_logged(store, entity):
-    """The ``row`` timeline values at which ``entity`` was logged."""
-    rows = []
+def _times_logged(store, entity, timeline):
+    """The values of ``timeline`` at which ``entity`` was logged."""
+    times = []
     for chunk in store.stream():
-        if chunk.entity_path == entity and "row" in chunk.timeline_names:
-            rows += pc.cast(chunk.to_record_batch().column("row"), "int64").to_pylist()
-    return sorted(rows)
+        if chunk.entity_path == entity and timeline in chunk.timeline_names:
+            times += pc.cast(chunk.to_record_batch().column(timeline), "int64").to_pylist()
+    return sorted(times)
 
 
 def test_recording(tmp_path, gray, model):
     path = tmp_path / "run.rrd"
-    _record(path, gray, model)
+    final = _record(path, gray, model)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["run.rrd"]  # temporary file renamed
     assert stat.S_IMODE(path.stat().st_mode) & 0o044                   # readable, like open()
 
@@ -154,12 +154,15 @@ def test_recording(tmp_path, gray, model):
     assert len(reader.blueprints()) == 1
 
     # A few dozen updates, evenly spread, the last one being the complete frame.
-    height = gray.shape[0]
+    height, width = gray.shape
     for entity in ("/stages/score", "/input/corners", "/stats/corners"):
-        rows = _rows_logged(store, entity)
+        rows = _times_logged(store, entity, "row")
         assert rows[-1] == height
         assert UPDATES_PER_FRAME // 2 <= len(rows) <= UPDATES_PER_FRAME + 1
         assert rows == sorted(set(rows))
+        # On the cycle timeline, each update sits at the cycle its last row came out.
+        cycles = _times_logged(store, entity, "cycle")
+        assert cycles == [int(final.pixel_cycles[r - 1, width - 1]) for r in rows]
 
 
 def test_failed_run_leaves_no_recording(tmp_path, gray, model):
