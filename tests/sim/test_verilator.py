@@ -53,6 +53,12 @@ def test_full_frames_are_bit_exact(frame, stall, cache_dir):
         assert result.cycles_per_pixel < 1.05                  # one pixel per clock
 
 
+@pytest.mark.parametrize("shape", [(1, 1), (1, 9), (7, 1), (2, 2), (3, 640)])
+def test_narrow_short_and_widest_frames_are_bit_exact(shape, cache_dir):
+    gray = np.random.default_rng(sum(shape)).integers(0, 256, shape, dtype=np.uint8)
+    assert_bit_exact(run_verilator(gray, CONFIG, stall=0.3, cache_dir=cache_dir), gray, CONFIG)
+
+
 def test_matches_amaranth_simulator_cycle_for_cycle(cache_dir):
     gray = crop("astronaut", 12, 19)
     fast = run_verilator(gray, CONFIG, cache_dir=cache_dir)
