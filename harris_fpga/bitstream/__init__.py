@@ -13,10 +13,9 @@ import os
 import shutil
 import subprocess
 import sys
-import tempfile
 import time
 
-from ..config import HarrisConfig
+from ..outputs import temporary_sibling
 from .report import format_summary, parse_nextpnr
 from .toolchain import use_yowasp_where_missing
 
@@ -34,8 +33,7 @@ def _family(platform):
 
 
 def _write_json_atomic(path, obj):
-    directory = os.path.dirname(os.path.abspath(path))
-    fd, temp = tempfile.mkstemp(dir=directory, prefix=".report.", suffix=".tmp")
+    fd, temp = temporary_sibling(path)
     try:
         with os.fdopen(fd, "w") as f:
             json.dump(obj, f, indent=2)

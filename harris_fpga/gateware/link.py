@@ -339,9 +339,9 @@ class RecordSerializer(wiring.Component):
 class StreamLatch(wiring.Component):
     """A one-item stream register whose ``ready`` is a flip-flop.
 
-    It takes at most one item every other cycle, which costs nothing behind the detector (its
-    corner records are sparse), and it stops the combinational ready path of the serializer and
-    the transmitter from adding to the detector's own.
+    It takes at most one item every other cycle, which costs nothing on either side of the
+    detector (bytes arrive every ten bit times, corner records are sparse), and both its
+    ``valid`` and its ``ready`` come from flip-flops, so no combinational path crosses it.
 
     Parameters
     ----------
@@ -368,8 +368,9 @@ class StreamLatch(wiring.Component):
 class SerialDetector(wiring.Component):
     """A :class:`~.core.HarrisDetector` fed and read over one UART.
 
-    UART receiver → receive buffer → :class:`FrameParser` → detector → :class:`StreamLatch` →
-    :class:`RecordSerializer` → UART transmitter. The receive buffer absorbs the input while the detector waits, either
+    UART receiver → receive buffer → :class:`StreamLatch` → :class:`FrameParser` → detector →
+    :class:`StreamLatch` → :class:`RecordSerializer` → UART transmitter. The latches keep the
+    block RAM's slow output and the serializer's decoding off the detector's timing paths. The receive buffer absorbs the input while the detector waits, either
     between frames or while the transmitter is behind on a burst of corners.
 
     Parameters
@@ -447,10 +448,11 @@ class SerialDetector(wiring.Component):
         m.submodules.rx = rx = self._rx
         m.submodules.rx_buffer = fifo = SyncFIFOBuffered(width=UARTByte.as_shape().size,
                                                          depth=self._rx_depth)
+        m.submodules.rx_latch = rx_latch = StreamLatch(UARTByte)
         m.submodules.parser = parser = FrameParser(max_width=cfg.max_width,
                                                    idle_cycles=self._idle_cycles)
         m.submodules.detector = detector = self._detector
-        m.submodules.latch = latch = StreamLatch(Corner)
+        m.submodules.corner_latch = corner_latch = StreamLatch(Corner)
         m.submodules.serializer = serializer = RecordSerializer(config=cfg)
         m.submodules.tx = tx = self._tx
 
@@ -459,17 +461,18 @@ class SerialDetector(wiring.Component):
             fifo.w_data.eq(rx.o.payload),
             fifo.w_en.eq(rx.o.valid),
             rx.o.ready.eq(fifo.w_rdy),
-            parser.i.payload.eq(fifo.r_data),
-            parser.i.valid.eq(fifo.r_rdy),
-            fifo.r_en.eq(parser.i.ready),
+            rx_latch.i.payload.eq(fifo.r_data),
+            rx_latch.i.valid.eq(fifo.r_rdy),
+            fifo.r_en.eq(rx_latch.i.ready),
             detector.threshold.eq(parser.threshold),
             self.tx.eq(tx.tx),
         ]
         wiring.connect(m, parser.o, detector.i)
         wiring.connect(m, parser.start, serializer.start)
         wiring.connect(m, parser.summary, serializer.summary)
-        wiring.connect(m, detector.corners, latch.i)
-        wiring.connect(m, latch.o, serializer.corners)
+        wiring.connect(m, rx_latch.o, parser.i)
+        wiring.connect(m, detector.corners, corner_latch.i)
+        wiring.connect(m, corner_latch.o, serializer.corners)
         wiring.connect(m, serializer.o, tx.i)
 
         # Status for LEDs.
