@@ -504,7 +504,7 @@ def _read_log(stream, capture):
     # Rows are handed on as they arrive when someone is watching; otherwise a few large
     # batches parse faster, numpy's cost per call outweighing its cost per record at the size
     # of one pipe read.
-    batch = dtype.itemsize if capture.progress is not None else 1 << 22
+    batch = dtype.itemsize if capture.progress is not None else 1 << 20
     chunks, size = [], 0
     while True:
         chunk = stream.read1(1 << 20)
