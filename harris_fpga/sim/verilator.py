@@ -190,25 +190,33 @@ def _design_sources():
     found, todo = set(), [_PACKAGE / "gateware" / "core.py"]
     while todo:
         file = todo.pop()
-        if file in found:
-            continue
-        found.add(file)
-        for node in ast.walk(ast.parse(file.read_bytes())):
-            if not isinstance(node, ast.ImportFrom):
-                continue
-            module = node.module or ""
-            if node.level:
-                base = file.parents[node.level - 1]
-            elif module.startswith(_PACKAGE.name + "."):
-                base, module = _PACKAGE, module.partition(".")[2]
-            else:
-                continue
-            target = base.joinpath(*module.split("."))
-            names = [target] if module else []
-            names += [target / alias.name for alias in node.names]
-            todo += [name.with_suffix(".py") for name in names
-                     if name.with_suffix(".py").is_file()]
+        if file not in found:
+            found.add(file)
+            todo += _imported_files(file)
     return found
+
+
+def _imported_files(file):
+    """The package's source files that ``file`` imports."""
+    prefix = _PACKAGE.name + "."
+    for node in ast.walk(ast.parse(file.read_bytes())):
+        if isinstance(node, ast.Import):
+            modules = [(_PACKAGE, alias.name[len(prefix):], []) for alias in node.names
+                       if alias.name.startswith(prefix)]
+        elif isinstance(node, ast.ImportFrom) and node.level:
+            modules = [(file.parents[node.level - 1], node.module or "",
+                        [alias.name for alias in node.names])]
+        elif isinstance(node, ast.ImportFrom) and (node.module or "").startswith(prefix):
+            modules = [(_PACKAGE, node.module[len(prefix):],
+                        [alias.name for alias in node.names])]
+        else:
+            continue
+        for base, module, names in modules:
+            target = base.joinpath(*module.split(".")) if module else base
+            for path in ([target] if module else []) + [target / name for name in names]:
+                for source in (path.with_suffix(".py"), path / "__init__.py"):
+                    if source.is_file():
+                        yield source
 
 
 def _toolchain_versions():
