@@ -9,7 +9,8 @@
 // uint32 (magic, version, tap words, corner words, record words), then fixed-size records
 // {uint64 cycle, uint32 tag, uint32 words[record words]} in the order things happened. Tags:
 // START (first input pixel accepted), TAP (one `pixels` transfer), CORNER (one `corners`
-// transfer), END (words[0..1] = cycles run). Payloads are the ports' raw bits, 32 per word.
+// transfer), END (the frame is complete; its cycle is the number of cycles run). Payloads are
+// the ports' raw bits, 32 per word.
 //
 // The stream rules are kept on every port of the detector: an input pixel, once offered, holds
 // its payload and valid until it is taken; the two ready inputs are drawn independently on each
@@ -217,7 +218,6 @@ int main(int argc, char** argv) {
         }
         ++cycle;
     }
-    copy_words(cycle, log.words());
     log.record(cycle, END);
     log.flush();
     top->final();
