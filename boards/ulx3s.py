@@ -28,9 +28,10 @@ VARIANTS = {
     "45F": ULX3S_45F_Platform,
 }
 
-#: Defaults: 1080p lines, the 5×5 window, 3 Mbaud (the FT231X's top rate) and 150 MHz, an exact
-#: 50 clocks per bit and the pixel rate of 1080p60.
-DEFAULTS = dict(max_width=1920, gaussian=5, clock_mhz=150.0, baud=3_000_000)
+#: Defaults: 1080p lines, the 5×5 window and 3 Mbaud (the FT231X's top rate). The core clock is
+#: 75 MHz (25 clocks per bit), which the design meets with margin; 1080p60 needs 150 MHz
+#: (``--clock-mhz 150``), which the README's table shows it does not reach yet.
+DEFAULTS = dict(max_width=1920, gaussian=5, clock_mhz=75.0, baud=3_000_000)
 
 
 class ULX3STop(Elaboratable):

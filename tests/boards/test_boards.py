@@ -32,9 +32,9 @@ def _args(module, **overrides):
 def test_icebreaker_smoke():
     board = _board("icebreaker")
     platform, top, config, clock_hz = board.make_top(_args(board))
-    plan = platform.build(top, "top", do_build=False, synth_opts="-dsp")
+    plan = platform.build(top, "top", do_build=False, synth_opts=" ".join(board.SYNTH_OPTS))
     files = plan.files
-    assert "synth_ice40 -dsp" in files["top.ys"]
+    assert "synth_ice40 -dsp -dff" in files["top.ys"]
     assert "SB_PLL40_PAD" in files["top.il"]
     pcf = files["top.pcf"]
     assert "set_io uart_0__rx__io 6" in pcf and "set_io uart_0__tx__io 9" in pcf
@@ -52,7 +52,7 @@ def test_ulx3s_smoke(variant):
     lpf = plan.files["top.lpf"]
     assert 'LOCATE COMP "uart_0__rx__io" SITE "M1"' in lpf
     assert 'FREQUENCY PORT "clk25_0__io" 25000000.0 HZ' in lpf
-    assert (config.max_width, config.gaussian, clock_hz) == (1920, 5, 150e6)
+    assert (config.max_width, config.gaussian, clock_hz) == (1920, 5, 75e6)
 
 
 @pytest.mark.parametrize("argv, message", [
