@@ -1,6 +1,5 @@
 """The framed payload every internal stage passes on, and the registered-stage handshake."""
 
-from amaranth.hdl import Shape
 from amaranth.lib import data, stream
 
 __all__ = ["framed", "framed_stream", "register"]

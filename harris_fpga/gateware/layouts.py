@@ -5,7 +5,7 @@ last pixel of a line and ``eof`` the last pixel of the frame (it is also an ``eo
 pixel after an ``eof``, or after reset, starts the next frame.
 """
 
-from amaranth.hdl import signed, unsigned
+from amaranth.hdl import unsigned
 from amaranth.lib import data
 
 from .. import fixedpoint as fx

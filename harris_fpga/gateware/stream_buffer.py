@@ -4,7 +4,6 @@ from amaranth.hdl import Module, Signal, Value, unsigned, Mux
 from amaranth.lib import data, wiring
 from amaranth.lib.memory import Memory
 from amaranth.lib.wiring import In, Out
-from amaranth.utils import ceil_log2
 
 from .framing import framed_stream
 

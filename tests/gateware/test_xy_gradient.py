@@ -8,7 +8,6 @@ from tests.streams import run_unit
 
 def window_payload(patch, row_ok):
     """A (rows + 2) × 3 pixel patch as a PMU window payload."""
-    n = patch.shape[0]
     return {"value": {"win": [{"col": patch[:, j].tolist(), "row_ok": row_ok} for j in range(3)],
                       "col_ok": 0b111},
             "eol": 0, "eof": 0}

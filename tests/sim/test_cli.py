@@ -121,7 +121,6 @@ def test_entry_point(tmp_path, crop_png):
 
 @pytest.mark.slow
 def test_verilator_full_frame(tmp_path, capsys, monkeypatch):
-    pytest.importorskip("harris_fpga.sim.verilator")
     _no_display(monkeypatch)
     code, stdout, stderr = run(["--backend", "verilator", "--out", tmp_path / "out",
                                 "--viewer", "none"], capsys)

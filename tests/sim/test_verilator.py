@@ -1,7 +1,6 @@
 """The Verilator engine: bit-exact with the golden model and with Amaranth's simulator, on full
 frames and under back-pressure, and compiled once per design."""
 
-import os
 import subprocess
 import sys
 
@@ -25,14 +24,9 @@ FRAMES = {
 
 
 @pytest.fixture(scope="session")
-def cache_dir(tmp_path_factory):
-    """A model cache for the whole run. pytest-xdist gives each worker its own base temp dir;
-    their parent is the run's, so the workers share one model (the build lock makes the
-    second wait for the first rather than compile it again)."""
-    base = tmp_path_factory.getbasetemp()
-    if os.environ.get("PYTEST_XDIST_WORKER"):
-        base = base.parent
-    return base / "verilator-cache"
+def cache_dir(model_cache):
+    """The test run's own model cache (tests/conftest.py), shared by the xdist workers."""
+    return model_cache / "harris_fpga"
 
 
 @pytest.mark.slow
