@@ -11,13 +11,11 @@ import numpy as np
 import pytest
 
 from harris_fpga.bench.__main__ import main
-from harris_fpga.config import HarrisConfig
 from harris_fpga.bench.checkerboard import localisation, render_checkerboard
 from harris_fpga.bench.frames import PHOTOS
 from harris_fpga.bench.run import SCHEMA_VERSION
 from harris_fpga.bench.video import VIDEO_MODES, frame_rates
-
-pytest.importorskip("harris_fpga.sim.verilator")
+from harris_fpga.config import HarrisConfig
 
 TIMED = ("verilator", "golden_model", "skimage", "pysim", "pysim_viewer", "pysim_vcd")
 
