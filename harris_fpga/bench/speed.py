@@ -34,9 +34,9 @@ def measure_compile(config, cache_dir, log):
     return time.perf_counter() - start
 
 
-def _timed_row(seconds, samples, pixels, **extra):
-    return dict(median_s=seconds, samples_s=samples, pixels=pixels,
-                pixels_per_s=pixels / seconds, **extra)
+def _timed_row(timing, pixels, **extra):
+    return dict(median_s=timing.median, samples_s=timing.samples, pixels=pixels,
+                pixels_per_s=pixels / timing.median, **extra)
 
 
 def _pysim_with_viewer(crop, config, model, reference, rrd):
@@ -69,7 +69,7 @@ def measure_speed(gray, config, *, pysim_size, repeats, pysim_repeats, cache_dir
         (width, height) of the crop pysim runs on: it simulates a few thousand cycles per
         second, so a full frame would take minutes per run.
     repeats, pysim_repeats : int
-        Runs per figure; the median is reported. pysim with a VCD runs once.
+        Rounds of runs; the median of each figure is reported. pysim with a VCD runs once.
     cache_dir : path-like or None
         Compiled Verilator models (None: the default cache).
     log : callable(str)
@@ -87,44 +87,42 @@ def measure_speed(gray, config, *, pysim_size, repeats, pysim_repeats, cache_dir
     out = dict(frame=[width, height], repeats=repeats, pysim_repeats=pysim_repeats)
     model = harris_stages(gray, config)
 
-    log(f"speed: Verilator on {width}×{height}, {repeats} runs")
     compile_model(config, cache_dir)          # compiled once, before the clock starts
-    t, samples, result = median_seconds(
-        lambda: run_verilator(gray, config, cache_dir=cache_dir), repeats)
-    out["verilator"] = _timed_row(t, samples, pixels, ms_per_frame=t * 1e3,
-                                  bit_exact=_bit_exact(result, model))
-
-    log(f"speed: golden model on {width}×{height}, {repeats} runs")
-    t, samples, _ = median_seconds(
-        lambda: corners_from_stages(harris_stages(gray, config)), repeats)
-    out["golden_model"] = _timed_row(t, samples, pixels, ms_per_frame=t * 1e3)
-
-    log(f"speed: scikit-image corner_harris + corner_peaks on {width}×{height}, {repeats} runs")
-    t, samples, _ = median_seconds(lambda: skimage_corners(gray, config), repeats)
-    out["skimage"] = _timed_row(t, samples, pixels, ms_per_frame=t * 1e3)
+    log(f"speed: Verilator, golden model and scikit-image on {width}×{height}, "
+        f"{repeats} rounds")
+    full = median_seconds({
+        "verilator": lambda: run_verilator(gray, config, cache_dir=cache_dir),
+        "golden_model": lambda: corners_from_stages(harris_stages(gray, config)),
+        "skimage": lambda: skimage_corners(gray, config)}, repeats)
+    for key, timing in full.items():
+        out[key] = _timed_row(timing, pixels, ms_per_frame=timing.median * 1e3)
+    out["verilator"]["bit_exact"] = _bit_exact(full["verilator"].last, model)
 
     crop = centre_crop(gray, *pysim_size)
     out["pysim_frame"] = [crop.shape[1], crop.shape[0]]
     crop_model = harris_stages(crop, config)
     reference = skimage_corners(crop, config)
     work = tempfile.mkdtemp(prefix="harris-bench-")
+    rrd, vcd = os.path.join(work, "run.rrd"), os.path.join(work, "run.vcd")
     try:
+        log(f"speed: pysim on {crop.shape[1]}×{crop.shape[0]}, with and without the viewer, "
+            f"{pysim_repeats} rounds")
+        timings = median_seconds({
+            "pysim": lambda: run_pysim(crop, config),
+            "pysim_viewer": lambda: _pysim_with_viewer(crop, config, crop_model, reference,
+                                                       rrd)}, pysim_repeats)
         # A VCD of every signal slows pysim so much that one run takes as long as many
         # without; being that long, one run is timed with little noise.
-        for key, what, runs, run in (
-                ("pysim", "no viewer", pysim_repeats, lambda: run_pysim(crop, config)),
-                ("pysim_viewer", "rerun recording", pysim_repeats,
-                 lambda: _pysim_with_viewer(crop, config, crop_model, reference,
-                                            os.path.join(work, "run.rrd"))),
-                ("pysim_vcd", "VCD", 1,
-                 lambda: run_pysim(crop, config, vcd=os.path.join(work, "run.vcd")))):
-            log(f"speed: pysim on {crop.shape[1]}×{crop.shape[0]} with {what}, {runs} run(s)")
-            t, samples, result = median_seconds(run, runs)
-            out[key] = _timed_row(t, samples, crop.size, cycles=int(result.cycles),
-                                  cycles_per_s=result.cycles / t,
+        log(f"speed: pysim on {crop.shape[1]}×{crop.shape[0]} with a VCD, 1 run")
+        timings.update(median_seconds({"pysim_vcd": lambda: run_pysim(crop, config, vcd=vcd)},
+                                      1))
+        for key, timing in timings.items():
+            result = timing.last
+            out[key] = _timed_row(timing, crop.size, cycles=int(result.cycles),
+                                  cycles_per_s=result.cycles / timing.median,
                                   bit_exact=_bit_exact(result, crop_model))
-        out["pysim_viewer"]["rrd_bytes"] = os.path.getsize(os.path.join(work, "run.rrd"))
-        out["pysim_vcd"]["vcd_bytes"] = os.path.getsize(os.path.join(work, "run.vcd"))
+        out["pysim_viewer"]["rrd_bytes"] = os.path.getsize(rrd)
+        out["pysim_vcd"]["vcd_bytes"] = os.path.getsize(vcd)
     finally:
         shutil.rmtree(work, ignore_errors=True)
 
