@@ -172,6 +172,10 @@ def board_main(*, board, make_top, defaults, synth_opts=(), variants=None, argv=
     except ValueError as e:
         parser.exit(2, f"{parser.prog}: error: {e}\n")
     try:
+        os.makedirs(os.path.join(args.out, "build"), exist_ok=True)
+    except OSError as e:
+        parser.exit(2, f"{parser.prog}: error: cannot create {args.out}: {e.strerror}\n")
+    try:
         report = build_board(platform, top, board=board, out_dir=args.out, config=config,
                              clock_hz=clock_hz, baud=args.baud,
                              synth_opts=args.synth_opts.split(), program=args.program)
@@ -180,6 +184,7 @@ def board_main(*, board, make_top, defaults, synth_opts=(), variants=None, argv=
               f"see {os.path.join(args.out, 'build')}", file=sys.stderr)
         return 1
     except FileNotFoundError as e:
+        # A tool that is not installed (for --program: iceprog or openFPGALoader).
         print(f"{parser.prog}: error: {e.strerror}: {e.filename}", file=sys.stderr)
         return 1
     print(format_summary(report))

@@ -61,9 +61,12 @@ def test_ulx3s_smoke(variant):
     (["--out", "x", "--baud", "25000000"], "Baud rate 25000000 is 20.0% off at 60000000.0 Hz"),
     (["--out", "x", "--max-width", "1"], "max_width must be an integer of at least 2"),
     ([], "the following arguments are required: --out"),
+    (["--out", "FILE/x"], "cannot create"),
 ])
 def test_board_command_line_errors(argv, message, capsys, tmp_path):
     board = _board("icebreaker")
+    (tmp_path / "FILE").write_text("")
+    argv = [str(tmp_path / a) if a.startswith("FILE") else a for a in argv]
     with pytest.raises(SystemExit) as exit_info:
         board_main(board="icebreaker", make_top=board.make_top, defaults=board.DEFAULTS,
                    argv=argv)
