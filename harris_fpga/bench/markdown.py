@@ -250,9 +250,10 @@ def _checkerboard(bench):
         f"false: kept corners near no junction; error: distance from a found junction to the "
         f"nearest kept corner. Both detectors report whole pixels (on uniformly placed points "
         f"that alone costs a mean 0.38 px), and scikit-image here is `corner_harris` + "
-        f"`corner_peaks` without `corner_subpix`. Near 0° the gradients change sign across "
-        f"each junction, so the Harris response dips at the junction itself and peaks about "
-        f"a pixel away: scikit-image's floating point shows the same error.",
+        f"`corner_peaks` without `corner_subpix`. Near 0° the Harris response of an "
+        f"axis-aligned X-junction off the pixel grid peaks up to a pixel away from it, beyond "
+        f"the nearest pixel: scikit-image's floating point shows the same error as the "
+        f"fixed point.",
         _table(["Rotation", "Window", "Junctions", "Detection rate", "False",
                 "Mean error (px)", "Median error (px)", "scikit-image detection", "False",
                 "Mean error (px)", "Median error (px)"], rows)])
