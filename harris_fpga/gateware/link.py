@@ -64,7 +64,7 @@ class FrameParser(wiring.Component):
     o : Out(stream.Signature(Pixel))
         Pixels with their end-of-line and end-of-frame markers, for the detector.
     threshold : Out(unsigned(31))
-        The current frame's threshold, valid from its first pixel on.
+        The current frame's threshold, from its header; it holds while the frame lasts.
     start : Out(stream.Signature(FrameStart))
         One item per frame, when its first pixel is taken.
     summary : Out(stream.Signature(FrameSummary))
@@ -239,7 +239,7 @@ class RecordSerializer(wiring.Component):
     corners : In(stream.Signature(Corner))
         The detector's output.
     summary : In(stream.Signature(FrameSummary))
-        Taken with the frame's closing corner record.
+        Taken, with the frame's closing corner record, as the E record's last byte goes.
     o : Out(stream.Signature(8))
         Bytes for the transmitter.
     """
