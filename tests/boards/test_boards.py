@@ -39,7 +39,7 @@ def test_icebreaker_smoke():
     pcf = files["top.pcf"]
     assert "set_io uart_0__rx__io 6" in pcf and "set_io uart_0__tx__io 9" in pcf
     assert "set_frequency clk12_0__io 12.0" in pcf   # the PLL output's is derived from it
-    assert (config.max_width, config.gaussian, clock_hz) == (640, 3, 60e6)
+    assert (config.max_width, config.gaussian, clock_hz) == (1024, 3, 60e6)
 
 
 @pytest.mark.parametrize("variant", ["12F", "25F", "45F", "85F"])
