@@ -113,6 +113,8 @@ def _run_sim(args, gray, frame_bytes):
             bar.update(sent - bar.n)
         frames, cycles, received = link.run([frame_bytes] * args.frames, frames=args.frames,
                                             progress=progress)
+    if len(frames) < args.frames:
+        raise LinkTimeout(f"the simulated board returned {len(frames)} of {args.frames} frames")
     seconds = cycles / SIM_CLK_FREQ
     details = dict(mode="sim", clock_hz=SIM_CLK_FREQ, baud=SIM_BAUD, cycles=cycles,
                    bytes_received=len(received), wall_s=round(link.wall_s, 3))

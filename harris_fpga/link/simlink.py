@@ -10,12 +10,13 @@ Times measured in simulated seconds are therefore those of a real 3 Mbaud link w
 runs at 6 MHz; the link, not the detector, sets the frame rate either way.
 """
 
+import struct
 import time
 
 from amaranth.sim import Simulator
 
 from ..gateware.link import SerialDetector
-from .protocol import RecordDecoder
+from .protocol import SYNC, RecordDecoder
 
 __all__ = ["SIM_CLK_FREQ", "SIM_BAUD", "uart_write", "uart_reader", "SimulatedLink"]
 
@@ -74,6 +75,20 @@ def uart_reader(line, divisor, sink):
     return testbench
 
 
+def _largest_frame(chunks):
+    """Pixels of the largest frame whose header appears in ``chunks``."""
+    largest = 0
+    for chunk in chunks:
+        if isinstance(chunk, int):
+            continue
+        at = chunk.find(SYNC)
+        while 0 <= at <= len(chunk) - 8:
+            width, height = struct.unpack_from("<HH", chunk, at + 4)
+            largest = max(largest, width * height)
+            at = chunk.find(SYNC, at + 1)
+    return largest
+
+
 class SimulatedLink:
     """Runs byte streams through a simulated :class:`SerialDetector` and decodes the replies.
 
@@ -97,7 +112,8 @@ class SimulatedLink:
                                   idle_timeout=idle_timeout)
 
     def run(self, chunks, *, frames, progress=None):
-        """Send the chunks in order, then wait until ``frames`` end records have come back.
+        """Send the chunks in order, then wait until ``frames`` end records have come back, or
+        until the board has been silent for longer than a frame can take to finish.
 
         Parameters
         ----------
@@ -136,10 +152,16 @@ class SimulatedLink:
                     sent += len(piece)
                     if progress is not None:
                         progress(sent)
-            consumed = 0
-            while len(decoded) < frames:
+            # Give up once the line has been quiet for longer than any frame can take to
+            # finish: the idle timeout, padding the largest frame announced, the detector's
+            # latency, and a record in flight.
+            patience = (dut.idle_cycles + _largest_frame(chunks)
+                        + 8 * dut.config.max_width + 200 * divisor)
+            consumed = quiet = 0
+            while len(decoded) < frames and quiet < patience:
                 await ctx.tick().repeat(10 * divisor)
                 cycles += 10 * divisor
+                quiet = quiet + 10 * divisor if len(received) == consumed else 0
                 decoded.extend(decoder.feed(bytes(received[consumed:])))
                 consumed = len(received)
             state["cycles"] = cycles
