@@ -14,6 +14,7 @@ from .harris import HarrisExtractor
 from .layouts import Corner, Pixel, tap_layout
 from .nms import NonMaxSuppression
 from .pmu import PixelManagementUnit
+from .skid import SkidBuffer
 from .square import Square
 from .stream_buffer import StreamBuffer, column_layout
 from .threshold import THRESHOLD, ThresholdingUnit
@@ -43,7 +44,9 @@ class HarrisDetector(wiring.Component):
     i : In(stream.Signature(Pixel))
         Frames in raster order, lines of 1 to ``max_width`` pixels, any number of lines.
     threshold : In(unsigned(31))
-        Sampled with each frame's first pixel.
+        Sampled when the frame's first pixel enters the pipeline, a cycle or two after the
+        port takes it (or later, while the previous frame drains): hold it from the frame's
+        first pixel until the next frame's.
     corners : Out(stream.Signature(Corner))
         The frame's corners in raster order, then its closing record.
     pixels : Out(stream.Signature(tap_layout())), only with ``taps``
@@ -122,23 +125,29 @@ class HarrisDetector(wiring.Component):
         wiring.connect(m, nms.o, thr.i)
         wiring.connect(m, wiring.flipped(self.corners), cs.o)
 
+        # The input is registered, ready included, so that the core's timing does not depend
+        # on the logic that feeds it.
+        m.submodules.input = skid = SkidBuffer(Pixel)
+        wiring.connect(m, wiring.flipped(self.i), skid.i)
+        pixel = skid.o
+
         # Frame gate and threshold register.
         draining = Signal()
         in_frame = Signal()
         threshold = Signal(THRESHOLD)
         m.d.comb += [
-            sb.i.payload.value.eq(self.i.payload.data),
-            sb.i.payload.eol.eq(self.i.payload.eol),
-            sb.i.payload.eof.eq(self.i.payload.eof),
-            sb.i.valid.eq(self.i.valid & ~draining),
-            self.i.ready.eq(sb.i.ready & ~draining),
+            sb.i.payload.value.eq(pixel.payload.data),
+            sb.i.payload.eol.eq(pixel.payload.eol),
+            sb.i.payload.eof.eq(pixel.payload.eof),
+            sb.i.valid.eq(pixel.valid & ~draining),
+            pixel.ready.eq(sb.i.ready & ~draining),
             thr.threshold.eq(threshold),
         ]
-        with m.If(self.i.valid & self.i.ready):
-            m.d.sync += in_frame.eq(~self.i.payload.eof)
+        with m.If(pixel.valid & pixel.ready):
+            m.d.sync += in_frame.eq(~pixel.payload.eof)
             with m.If(~in_frame):
                 m.d.sync += threshold.eq(self.threshold)
-            with m.If(self.i.payload.eof):
+            with m.If(pixel.payload.eof):
                 m.d.sync += draining.eq(1)
         with m.If(thr.o.valid & thr.o.ready & thr.o.payload.eof):
             m.d.sync += draining.eq(0)

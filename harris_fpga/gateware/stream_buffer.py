@@ -80,6 +80,8 @@ class StreamBuffer(wiring.Component):
         rd = mem.read_port(transparent_for=(wr,))
 
         x = Signal(range(depth))
+        x_inc = Signal(range(depth + 1), init=1)  # x + 1, kept ready so that the read address
+                                                  # is a choice of registers, not an adder
         last_x = Signal(range(depth))            # width − 1 of the current frame
         line = Signal(range(2 * r + 1))          # input line, saturating at 2R
         flush = Signal(range(r + 1))             # flush lines begun; 0 when not flushing
@@ -94,7 +96,7 @@ class StreamBuffer(wiring.Component):
         real = flush == 0
         new = Mux(real, Value.cast(self.i.payload.value), 0)
         eol = Mux(real, self.i.payload.eol, x == last_x)
-        x_next = Mux(step, Mux(eol, 0, x + 1), x)
+        x_next = Mux(step, Mux(eol, 0, x_inc), x)
         m.d.comb += [
             rd.addr.eq(x_next),
             wr.addr.eq(x),
@@ -120,7 +122,7 @@ class StreamBuffer(wiring.Component):
                 ]
 
         with m.If(step):
-            m.d.sync += x.eq(x_next)
+            m.d.sync += [x.eq(x_next), x_inc.eq(x_next + 1)]
             with m.If(eol):
                 m.d.sync += line.eq(Mux(line == 2 * r, line, line + 1))
                 with m.If(real):

@@ -75,7 +75,7 @@ def test_one_pixel_per_clock_and_latency(config):
     assert result.cycles == gray.size + latency + 1
 
 
-LATENCY_REGISTERS = {5: 22, 3: 21}
+LATENCY_REGISTERS = {5: 23, 3: 22}
 
 
 @pytest.mark.parametrize("taps", [False, True])

@@ -1,0 +1,52 @@
+import random
+
+from amaranth.hdl import unsigned
+from amaranth.sim import Simulator
+
+from harris_fpga.gateware.skid import SkidBuffer
+from tests.streams import stream_get, stream_put
+
+
+def run(stall_in, stall_out, items):
+    dut = SkidBuffer(unsigned(8))
+    got = []
+
+    async def producer(ctx):
+        await stream_put(ctx, dut.i, items, rng=random.Random(1), stall=stall_in)
+
+    async def consumer(ctx):
+        got.extend(await stream_get(ctx, dut.o, len(items), rng=random.Random(2), stall=stall_out))
+
+    sim = Simulator(dut)
+    sim.add_clock(1e-8)
+    sim.add_testbench(producer, background=True)
+    sim.add_testbench(consumer)
+    sim.run()
+    return got
+
+
+def test_order_kept_under_random_stalls_lower_upper_and_random_items():
+    items = [0, 255] + [random.Random(3).randrange(256) for _ in range(300)]
+    for stall_in, stall_out in [(0, 0), (0.5, 0), (0, 0.5), (0.4, 0.6)]:
+        got = run(stall_in, stall_out, items)
+        assert got == items
+
+
+def test_one_item_per_clock():
+    dut = SkidBuffer(unsigned(8))
+    taken = []
+
+    async def testbench(ctx):
+        ctx.set(dut.o.ready, 1)
+        ctx.set(dut.i.valid, 1)
+        for n in range(20):
+            ctx.set(dut.i.payload, n)
+            _, _, valid, payload = await ctx.tick().sample(dut.o.valid, dut.o.payload)
+            if valid:
+                taken.append(payload)
+
+    sim = Simulator(dut)
+    sim.add_clock(1e-8)
+    sim.add_testbench(testbench)
+    sim.run()
+    assert taken == list(range(19))            # one register of latency, no bubbles
