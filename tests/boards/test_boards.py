@@ -136,3 +136,43 @@ def test_icebreaker_build_meets_timing(tmp_path):
     parsed = parse_nextpnr(build / "top.report.json", build / "top.tim", family="ice40")
     assert parsed["fmax_mhz"] == report["fmax_mhz"]
     assert "timing met" in result.stdout
+
+
+# Reading nextpnr's results.
+
+def _nextpnr_files(tmp_path, utilization, fmax, log=""):
+    report, tim = tmp_path / "top.report.json", tmp_path / "top.tim"
+    report.write_text(json.dumps({"utilization": utilization, "fmax": fmax}))
+    tim.write_text(log)
+    return report, tim
+
+
+def test_parse_nextpnr_ice40_splits_logic_cells(tmp_path):
+    report, tim = _nextpnr_files(
+        tmp_path,
+        {"ICESTORM_LC": {"used": 95, "available": 5280},
+         "ICESTORM_RAM": {"used": 3, "available": 30},
+         "ICESTORM_DSP": {"used": 8, "available": 8}},
+        {"clk": {"achieved": 71.25, "constraint": 60.04}},
+        "Info:       40 LCs used as LUT4 only\nInfo:       30 LCs used as LUT4 and DFF\n"
+        "Info:       20 LCs used as DFF only\nInfo:        5 LCs used as CARRY only\n")
+    parsed = parse_nextpnr(report, tim, family="ice40")
+    assert parsed["luts"] == {"used": 70, "available": 5280}
+    assert parsed["ffs"] == {"used": 50, "available": 5280}
+    assert parsed["brams"] == {"used": 3, "available": 30}
+    assert parsed["dsps"] == {"used": 8, "available": 8}
+    assert (parsed["fmax_mhz"], parsed["constraint_mhz"]) == (71.25, 60.04)
+
+
+def test_parse_nextpnr_ecp5_takes_the_tightest_clock(tmp_path):
+    report, tim = _nextpnr_files(
+        tmp_path,
+        {"TRELLIS_COMB": {"used": 4822, "available": 83640},
+         "TRELLIS_FF": {"used": 3871, "available": 83640},
+         "DP16KD": {"used": 15, "available": 208}},
+        {"fast": {"achieved": 180.0, "constraint": 150.0},
+         "slow": {"achieved": 27.0, "constraint": 25.0}})
+    parsed = parse_nextpnr(report, tim, family="ecp5")
+    assert parsed["luts"]["used"] == 4822 and parsed["ffs"]["used"] == 3871
+    assert parsed["dsps"] == {"used": 0, "available": 0}
+    assert parsed["fmax_mhz"] == 27.0 and set(parsed["clocks"]) == {"fast", "slow"}
