@@ -20,13 +20,14 @@ from harris_fpga.bitstream import board_main
 from harris_fpga.bitstream.clocks import ecp5_pll, pll_domain
 from harris_fpga.gateware.link import SerialDetector
 
-#: Variant → platform; the first is the default.
+#: Variant → platform.
 VARIANTS = {
-    "85F": ULX3S_85F_Platform,
     "12F": ULX3S_12F_Platform,
     "25F": ULX3S_25F_Platform,
     "45F": ULX3S_45F_Platform,
+    "85F": ULX3S_85F_Platform,
 }
+DEFAULT_VARIANT = "85F"
 
 #: Defaults: 1080p lines, the 5×5 window and 3 Mbaud (the FT231X's top rate). The core clock is
 #: 75 MHz (25 clocks per bit), which the design meets with margin; 1080p60 needs 150 MHz
@@ -100,4 +101,4 @@ def make_top(args):
 
 if __name__ == "__main__":
     sys.exit(board_main(board="ulx3s", make_top=make_top, defaults=DEFAULTS,
-                        variants=VARIANTS))
+                        variants=VARIANTS, default_variant=DEFAULT_VARIANT))

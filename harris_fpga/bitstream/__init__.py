@@ -124,7 +124,8 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message}\n")
 
 
-def board_main(*, board, make_top, defaults, synth_opts=(), variants=None, argv=None):
+def board_main(*, board, make_top, defaults, synth_opts=(), variants=None, default_variant=None,
+               argv=None):
     """The command line of a board file.
 
     Parameters
@@ -138,8 +139,10 @@ def board_main(*, board, make_top, defaults, synth_opts=(), variants=None, argv=
         Default ``max_width``, ``gaussian``, ``clock_mhz`` and ``baud``.
     synth_opts : sequence of str
         Default extra synthesis options.
-    variants : dict or None
-        Variant name → description; adds ``--variant``, the first being the default.
+    variants : iterable of str or None
+        Variant names; adds ``--variant``.
+    default_variant : str or None
+        The variant built when ``--variant`` is not given.
     argv : list[str] or None
 
     Returns
@@ -152,7 +155,7 @@ def board_main(*, board, make_top, defaults, synth_opts=(), variants=None, argv=
                      description=f"Build the Harris detector bitstream for {board}.")
     parser.add_argument("--out", required=True, help="output directory")
     if variants:
-        parser.add_argument("--variant", choices=list(variants), default=next(iter(variants)),
+        parser.add_argument("--variant", choices=list(variants), default=default_variant,
                             help="FPGA variant (default %(default)s)")
     parser.add_argument("--max-width", type=int, default=defaults["max_width"],
                         help="longest line the detector holds (default %(default)s)")
