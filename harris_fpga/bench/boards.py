@@ -51,9 +51,16 @@ def build_board(name, out_dir, log):
                               cwd=repository_root(), stdout=build_log,
                               stderr=subprocess.STDOUT)
     if done.returncode != 0:
-        return dict(board=name,
-                    error=f"build failed (exit {done.returncode}), see {out_dir / 'build.log'}")
+        return dict(board=name, error=f"build failed (exit {done.returncode}): "
+                                      f"{_cause(out_dir / 'build.log')}; see {out_dir / 'build.log'}")
     return _read_report(out_dir / "report.json")
+
+
+def _cause(log_path):
+    """The last error line of a failed build's log: what the table says went wrong."""
+    lines = [line.strip() for line in Path(log_path).read_text(errors="replace").splitlines()]
+    errors = [line for line in lines if line.startswith("ERROR")]
+    return (errors or [line for line in lines if line] or ["no output"])[-1]
 
 
 def _read_report(path):
