@@ -115,10 +115,13 @@ class FrameParser(wiring.Component):
         first = Signal()
 
         byte = self.i.payload
-        eol = x == fields.width - 1
+        # Compared as x + 1 == width: the incrementer is there anyway, a decrement is not.
+        x_next = (x + 1)[:16]
+        y_next = (y + 1)[:16]
+        eol = x_next == fields.width
         m.d.comb += [
             self.o.payload.eol.eq(eol),
-            self.o.payload.eof.eq(eol & (y == fields.height - 1)),
+            self.o.payload.eof.eq(eol & (y_next == fields.height)),
             self.threshold.eq(fields.threshold),
             self.start.payload.width.eq(fields.width),
             self.start.payload.height.eq(fields.height),
@@ -127,9 +130,9 @@ class FrameParser(wiring.Component):
 
         pixel_taken = self.o.valid & self.o.ready
         with m.If(pixel_taken):
-            m.d.sync += [x.eq(x + 1), first.eq(0)]
+            m.d.sync += [x.eq(x_next), first.eq(0)]
             with m.If(eol):
-                m.d.sync += [x.eq(0), y.eq(y + 1)]
+                m.d.sync += [x.eq(0), y.eq(y_next)]
             with m.If(first):
                 m.d.sync += self.start.valid.eq(1)
         with m.If(self.start.valid & self.start.ready):
@@ -268,13 +271,14 @@ class RecordSerializer(wiring.Component):
         m.submodules.crc = crc16 = _CRC16.create()
 
         start, corner, summary = self.start.payload, self.corners.payload, self.summary.payload
-        count = Signal(32)
+        # Non-maximum suppression leaves at most one corner per 2×2 block of pixels.
+        count = Signal(((cfg.max_width + 1) // 2 * 0x8000).bit_length())
         records = {
             "S": [Const(TAG_START, 8), start.width, start.height, Const(cfg.max_width, 16),
                   Const(cfg.gaussian, 8), Const(cfg.k_num, 16), Const(cfg.k_shift, 8)],
             "C": [Const(TAG_CORNER, 8), corner.x, corner.y, corner.score],
-            "E": [Const(TAG_END, 8), count, summary.status.as_unsigned(), Const(0, 5),
-                  summary.pixel_crc],
+            "E": [Const(TAG_END, 8), count, Const(0, 32 - len(count)),
+                  summary.status.as_unsigned(), Const(0, 5), summary.pixel_crc],
             "CRC": [crc16.crc],
         }
         records = {kind: Cat(*fields) for kind, fields in records.items()}
