@@ -62,7 +62,7 @@ class Square(wiring.Component):
             f"{name}{k}": _SPLIT if (k, name) in self._lut else shape
             for k in range(rows)
             for name, shape in (("ixx", fx.SQUARE), ("iyy", fx.SQUARE), ("ixy", fx.CROSS))
-        } | {"taps": self.output_layout["taps"].shape})
+        } | {"row_ok": unsigned(rows), "taps": self.output_layout["taps"].shape})
         super().__init__({
             "i": In(framed_stream(input_layout)),
             "o": Out(framed_stream(self.output_layout)),
@@ -78,9 +78,11 @@ class Square(wiring.Component):
 
         partial = stream.Signature(framed(self._partial_layout)).create()
         p = Signal(self._partial_layout)
+        # Multipliers take their operands straight from registers and feed registers, the
+        # fastest way through an FPGA's DSP block; rows outside the image are zeroed after.
+        m.d.comb += p.row_ok.eq(v.row_ok)
         for k in range(self._rows):
-            ix = Mux(v.row_ok[k], v.ix[k], 0)
-            iy = Mux(v.row_ok[k], v.iy[k], 0)
+            ix, iy = v.ix[k], v.iy[k]
             for name, a, b in (("ixx", ix, ix), ("iyy", iy, iy), ("ixy", ix, iy)):
                 field = getattr(p, f"{name}{k}")
                 if (k, name) in self._lut:
@@ -103,7 +105,7 @@ class Square(wiring.Component):
                     value = (field.hh << 2 * _HALF) + (field.hl << _HALF + 1) + field.ll
                 else:
                     value = field
-                m.d.comb += getattr(out, name)[k].eq(value)
+                m.d.comb += getattr(out, name)[k].eq(Mux(q.row_ok[k], value, 0))
         m.d.comb += out.taps.eq(q.taps)
         register(m, partial, self.o, out)
         return m
