@@ -42,7 +42,8 @@ class NonMaxSuppression(wiring.Component):
         m = Module()
         m.submodules.lines = lines = StreamBuffer(self._input_layout, rows=3,
                                                   max_width=self._max_width)
-        m.submodules.pmu = pmu = PixelManagementUnit(column_layout(self._input_layout, 3), cols=3)
+        m.submodules.pmu = pmu = PixelManagementUnit(column_layout(self._input_layout, 3), cols=3,
+                                                zero_outside=False)
         wiring.connect(m, wiring.flipped(self.i), lines.i)
         wiring.connect(m, lines.o, pmu.i)
 

@@ -27,20 +27,24 @@ class PixelManagementUnit(wiring.Component):
         Shape of one item.
     cols : int
         Odd window width, 2·R + 1.
+    zero_outside : bool
+        Whether columns outside the line read as zero (a consumer that only looks at
+        ``col_ok`` saves the logic).
 
     Attributes
     ----------
     i : In(framed(shape))
     o : Out(framed(window_layout(shape, cols)))
-        One window per input item, in the same order. Columns outside the current line read as
-        zero and have ``col_ok`` clear.
+        One window per input item, in the same order. Columns outside the current line have
+        ``col_ok`` clear (and read as zero, with ``zero_outside``).
     """
 
-    def __init__(self, shape, *, cols):
+    def __init__(self, shape, *, cols, zero_outside=True):
         if not isinstance(cols, int) or cols < 3 or cols % 2 == 0:
             raise ValueError(f"Column count must be an odd integer of at least 3, not {cols!r}")
         self._shape = shape
         self._cols = cols
+        self._zero_outside = bool(zero_outside)
         super().__init__({
             "i": In(framed_stream(shape)),
             "o": Out(framed_stream(window_layout(shape, cols))),
@@ -83,25 +87,25 @@ class PixelManagementUnit(wiring.Component):
             m.d.comb += incoming.eol.eq(1)
         nxt = regs[1:] + [incoming]
 
-        ok = []
-        for j in range(n):
-            between = nxt[j:r] if j < r else nxt[r:j]
-            crossed = Cat(*(e.eol for e in between)).any() if between else Const(0)
-            ok.append(nxt[j].live & ~crossed)
-
+        # The window is the shift register itself: the output is decoded from it, so that the
+        # items are not held twice (an iCE40 spends a whole logic cell on each copied bit).
         with m.If(advance):
             m.d.sync += self.o.valid.eq(step & nxt[r].live)
-            with m.If(step):
-                for j in range(n):
-                    m.d.sync += [
-                        regs[j].eq(nxt[j]),
-                        self.o.payload.value.win[j].eq(Mux(ok[j], nxt[j].value, 0)),
-                        self.o.payload.value.col_ok[j].eq(ok[j]),
-                    ]
-                m.d.sync += [
-                    self.o.payload.eol.eq(nxt[r].eol),
-                    self.o.payload.eof.eq(nxt[r].eof),
-                ]
+        with m.If(step):
+            m.d.sync += [regs[j].eq(nxt[j]) for j in range(n)]
+        for j in range(n):
+            between = regs[j:r] if j < r else regs[r:j]
+            crossed = Cat(*(e.eol for e in between)).any() if between else Const(0)
+            ok = regs[j].live & ~crossed
+            value = Mux(ok, regs[j].value, 0) if self._zero_outside else regs[j].value
+            m.d.comb += [
+                self.o.payload.value.win[j].eq(value),
+                self.o.payload.value.col_ok[j].eq(ok),
+            ]
+        m.d.comb += [
+            self.o.payload.eol.eq(regs[r].eol),
+            self.o.payload.eof.eq(regs[r].eof),
+        ]
 
         with m.If(step):
             with m.If(~flushing & self.i.payload.eof):
