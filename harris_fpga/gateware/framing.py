@@ -19,10 +19,12 @@ def framed_stream(shape):
 def register(m, i, o, value):
     """Make ``o`` a registered copy of ``i`` whose value is ``value`` (computed from ``i``).
 
-    The stage loads whenever its output is empty or being taken, so a full pipeline of such
-    stages moves one item per clock, and ready reaches back through it in the same cycle.
+    The stage moves when its output is ready, so a pipeline of such stages moves one item per
+    clock, in step. Its ready is a wire from the output's: a stage that also took items while
+    its output was empty would put a gate per stage on the pipeline's ready path, which at the
+    end of a long pipeline is the longest path of the design.
     """
-    m.d.comb += i.ready.eq(~o.valid | o.ready)
+    m.d.comb += i.ready.eq(o.ready)
     with m.If(i.ready):
         m.d.sync += [
             o.valid.eq(i.valid),

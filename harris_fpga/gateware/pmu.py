@@ -68,7 +68,7 @@ class PixelManagementUnit(wiring.Component):
         regs = [Signal(item, name=f"item{j}", init={"eol": 1}) for j in range(n)]
         flushing = Signal()
 
-        advance = ~self.o.valid | self.o.ready
+        advance = self.o.ready                   # in step with the pipeline (framing.register)
         step = Signal()
         m.d.comb += [
             self.i.ready.eq(advance & ~flushing),

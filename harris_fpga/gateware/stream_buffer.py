@@ -86,7 +86,7 @@ class StreamBuffer(wiring.Component):
         line = Signal(range(2 * r + 1))          # input line, saturating at 2R
         flush = Signal(range(r + 1))             # flush lines begun; 0 when not flushing
 
-        advance = ~self.o.valid | self.o.ready
+        advance = self.o.ready                   # in step with the pipeline (framing.register)
         step = Signal()
         m.d.comb += [
             self.i.ready.eq(advance & (flush == 0)),
