@@ -106,7 +106,8 @@ def overlay_image(gray, corners):
     return image
 
 
-def _corners_csv(corners):
+def corners_csv(corners):
+    """The bytes of ``corners.csv``: header ``x,y,score``, one corner a line."""
     text = io.StringIO()
     writer = csv.writer(text, lineterminator="\n")
     writer.writerow(("x", "y", "score"))
@@ -196,23 +197,36 @@ def write_outputs(out_dir, *, gray, result, report):
     out_dir = os.fspath(out_dir)
     # Encode everything before touching the disk, so an encoding error writes nothing at all.
     payloads = {
-        "corners.csv": _corners_csv(result.corners),
+        "corners.csv": corners_csv(result.corners),
         "stages.npz": _stages_npz(result.stages),
         "overlay.png": _overlay_png(gray, result.corners),
         "report.json": _report_json(report),
     }
+    return write_files(out_dir, {name: payloads[name] for name in OUTPUT_FILES})
+
+
+def write_files(out_dir, payloads):
+    """Write ``{name: bytes}`` into ``out_dir``, all or none: every file goes to a temporary
+    sibling first, and only once all are written are they renamed into place.
+
+    Returns
+    -------
+    list[str]
+        The paths written.
+    """
+    out_dir = os.fspath(out_dir)
     os.makedirs(out_dir, exist_ok=True)
     temps = {}
     try:
-        for name in OUTPUT_FILES:
-            temps[name] = _write_temp(out_dir, name, payloads[name])
+        for name, payload in payloads.items():
+            temps[name] = _write_temp(out_dir, name, payload)
     except BaseException:
         for path in temps.values():
             os.unlink(path)
         raise
     written = []
-    for name in OUTPUT_FILES:
+    for name, temp in temps.items():
         final = os.path.join(out_dir, name)
-        os.replace(temps[name], final)
+        os.replace(temp, final)
         written.append(final)
     return written

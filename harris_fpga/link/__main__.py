@@ -9,10 +9,8 @@ parameters, which every frame's start record carries.
 """
 
 import argparse
-import csv
 import io
 import json
-import os
 import sys
 from fractions import Fraction
 
@@ -22,8 +20,8 @@ from tqdm import tqdm
 
 from ..config import HarrisConfig
 from ..image import ImageError, load_gray
-from ..model import harris_stages
-from ..outputs import config_dict, overlay_image, temporary_sibling
+from ..model import corners_from_stages, harris_stages
+from ..outputs import config_dict, corners_csv, overlay_image, write_files
 from .protocol import MAX_THRESHOLD, encode_frame, pixel_crc
 from .serial_host import LinkTimeout, SerialLink
 from .simlink import SIM_BAUD, SIM_CLK_FREQ, SimulatedLink
@@ -67,37 +65,6 @@ def _arguments():
 def _fail(parser, message, code=2):
     print(f"{parser.prog}: error: {message}", file=sys.stderr)
     return code
-
-
-def _write_outputs(out_dir, payloads):
-    """Write every payload to a temporary sibling first, then rename them all into place."""
-    os.makedirs(out_dir, exist_ok=True)
-    temps = {}
-    try:
-        for name, payload in payloads.items():
-            fd, temps[name] = temporary_sibling(os.path.join(out_dir, name))
-            with os.fdopen(fd, "wb") as f:
-                f.write(payload)
-    except BaseException:
-        for path in temps.values():
-            os.unlink(path)
-        raise
-    for name, temp in temps.items():
-        os.replace(temp, os.path.join(out_dir, name))
-
-
-def _corners_csv(corners):
-    text = io.StringIO()
-    writer = csv.writer(text, lineterminator="\n")
-    writer.writerow(("x", "y", "score"))
-    writer.writerows(corners.tolist())
-    return text.getvalue().encode()
-
-
-def _model_corners(gray, config):
-    stages = harris_stages(gray, config)
-    ys, xs = np.nonzero(stages["mask"])
-    return np.stack([xs, ys, stages["score"][ys, xs]], axis=1)
 
 
 def _run_sim(args, gray, frame_bytes):
@@ -183,7 +150,7 @@ def main(argv=None):
     config = HarrisConfig(max_width=start.max_width, gaussian=start.gaussian,
                           k=Fraction(start.k_num, 2 ** start.k_shift), threshold=args.threshold)
     corners = frames[-1].corners
-    model = _model_corners(gray, config)
+    model = corners_from_stages(harris_stages(gray, config))
     report = dict(
         width=width, height=height,
         config=config_dict(config),
@@ -197,8 +164,8 @@ def main(argv=None):
     buffer = io.BytesIO()
     overlay_image(gray, corners).save(buffer, format="PNG")
     try:
-        _write_outputs(args.out, {
-            "corners.csv": _corners_csv(corners),
+        write_files(args.out, {
+            "corners.csv": corners_csv(corners),
             "overlay.png": buffer.getvalue(),
             "report.json": (json.dumps(report, indent=2) + "\n").encode(),
         })
