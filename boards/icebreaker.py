@@ -20,11 +20,14 @@ from harris_fpga.bitstream.clocks import ice40_pll, pll_domain
 from harris_fpga.gateware.link import SerialDetector
 
 #: Defaults: 1024-pixel lines, the 3×3 window, 3 Mbaud (the FT2232H runs it reliably) and a
-#: 60 MHz core clock, an exact 20 clocks per bit. 1024 rather than 640: the line buffers then
+#: 24 MHz core clock, an exact 8 clocks per bit. The clock is what timing closes at with margin
+#: (nextpnr reached 27.5 MHz; the longest path is the UART frame parser's pixel counting, the
+#: core's own paths are shorter), short of the 50 MHz aimed at. 1024 rather than 640: the line
+#: buffers then
 #: fill their block RAMs exactly, which measured fewer logic cells than 640 (no read-data
 #: multiplexers across a part-used RAM), at 25 of the 30 block RAMs; 1280 needs 31. The 5×5
 #: window and logic multipliers measured far larger (see the README's table).
-DEFAULTS = dict(max_width=1024, gaussian=3, clock_mhz=60.0, baud=3_000_000)
+DEFAULTS = dict(max_width=1024, gaussian=3, clock_mhz=24.0, baud=3_000_000)
 
 #: SB_MAC16 blocks on the UP5K.
 DSPS = 8

@@ -39,7 +39,7 @@ def test_icebreaker_smoke():
     pcf = files["top.pcf"]
     assert "set_io uart_0__rx__io 6" in pcf and "set_io uart_0__tx__io 9" in pcf
     assert "set_frequency clk12_0__io 12.0" in pcf   # the PLL output's is derived from it
-    assert (config.max_width, config.gaussian, clock_hz) == (1024, 3, 60e6)
+    assert (config.max_width, config.gaussian, clock_hz) == (1024, 3, 24e6)
 
 
 @pytest.mark.parametrize("variant", ["12F", "25F", "45F", "85F"])
@@ -58,7 +58,8 @@ def test_ulx3s_smoke(variant):
 @pytest.mark.parametrize("argv, message", [
     (["--out", "x", "--gaussian", "4"], "argument --gaussian: invalid choice: 4"),
     (["--out", "x", "--clock-mhz", "900"], "An iCE40 PLL cannot make 900 MHz from 12 MHz"),
-    (["--out", "x", "--baud", "25000000"], "Baud rate 25000000 is 20.0% off at 60000000.0 Hz"),
+    (["--out", "x", "--baud", "25000000"], "Baud rate 25000000 is too high for a 24000000.0 Hz"),
+    (["--out", "x", "--baud", "7000000"], "Baud rate 7000000 is 14.3% off at 24000000.0 Hz"),
     (["--out", "x", "--max-width", "1"], "max_width must be an integer of at least 2"),
     ([], "the following arguments are required: --out"),
     (["--out", "FILE/x"], "cannot create"),
@@ -126,7 +127,7 @@ def test_icebreaker_build_meets_timing(tmp_path):
     assert result.returncode == 0, result.stderr[-2000:]
     report = json.loads((out / "report.json").read_text())
     assert report["board"] == "icebreaker" and report["device"] == "iCE40UP5K-SG48"
-    assert report["timing_met"] is True and report["fmax_mhz"] >= report["clock_mhz"] == 60.0
+    assert report["timing_met"] is True and report["fmax_mhz"] >= report["clock_mhz"] == 24.0
     for key in ("luts", "ffs", "brams", "dsps"):
         assert 0 < report[key]["used"] <= report[key]["available"]
     assert report["brams"]["available"] == 30 and report["dsps"]["available"] == 8
