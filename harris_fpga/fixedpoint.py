@@ -29,7 +29,7 @@ from amaranth.hdl import signed, unsigned
 
 __all__ = [
     "GRAY", "GRAD", "SQUARE", "CROSS", "G_EXTRA_SHIFT", "G_DIAG", "G_CROSS",
-    "DET", "TRACE", "SCORE", "binomial", "gsum_shape", "g_shift", "score_bounds",
+    "DET", "TRACE", "SCORE", "binomial", "g_shift", "score_bounds",
 ]
 
 GRAY = unsigned(8)
@@ -54,11 +54,6 @@ def binomial(size):
     for _ in range(size - 1):
         row = [a + b for a, b in zip([0] + row, row + [0])]
     return row
-
-
-def gsum_shape(size):
-    """Shape of an exact 2-D binomial sum of ``size``² cross products (signed)."""
-    return signed((SQUARE_MAX * sum(binomial(size)) ** 2).bit_length() + 1)
 
 
 def g_shift(size):

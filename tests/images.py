@@ -1,5 +1,8 @@
 """Test images: crops of scikit-image's bundled photos and the extreme cases."""
 
+import struct
+import zlib
+
 import numpy as np
 import skimage.data
 from PIL import Image
@@ -44,3 +47,13 @@ def assert_bit_exact(result, gray, config):
     for name in STAGES:
         np.testing.assert_array_equal(result.stages[name], want[name], err_msg=name)
     np.testing.assert_array_equal(result.corners, corners_from_stages(want))
+
+
+def png_declaring(width, height):
+    """A PNG whose header declares width × height: Pillow refuses to write a 0×0 image."""
+    def chunk(kind, data):
+        return (struct.pack(">I", len(data)) + kind + data
+                + struct.pack(">I", zlib.crc32(kind + data) & 0xFFFFFFFF))
+    return (b"\x89PNG\r\n\x1a\n"
+            + chunk(b"IHDR", struct.pack(">IIBBBBB", width, height, 8, 0, 0, 0, 0))
+            + chunk(b"IDAT", zlib.compress(b"")) + chunk(b"IEND", b""))

@@ -1,13 +1,12 @@
 """load_gray: one documented conversion to 8-bit gray, and one clear error per bad file."""
 
-import struct
-import zlib
 
 import numpy as np
 import pytest
 from PIL import Image
 
 from harris_fpga.image import MIN_SIZE, ImageError, default_image_path, load_gray
+from tests.images import png_declaring
 
 
 def _rgb(h=6, w=8, seed=0):
@@ -20,14 +19,6 @@ def _luma(rgb):
     return r * 299 / 1000 + g * 587 / 1000 + b * 114 / 1000
 
 
-def _png_header_only(width, height):
-    """A PNG that declares width × height; Pillow cannot write 0×0, so build it by hand."""
-    def chunk(kind, data):
-        return (struct.pack(">I", len(data)) + kind + data
-                + struct.pack(">I", zlib.crc32(kind + data) & 0xFFFFFFFF))
-    return (b"\x89PNG\r\n\x1a\n"
-            + chunk(b"IHDR", struct.pack(">IIBBBBB", width, height, 8, 0, 0, 0, 0))
-            + chunk(b"IDAT", zlib.compress(b"")) + chunk(b"IEND", b""))
 
 
 def test_default_image():
@@ -119,7 +110,7 @@ def _bad_files(tmp_path):
     (tmp_path / "empty.jpg").write_bytes(b"")
     (tmp_path / "text.jpg").write_text("not a picture\n")
     (tmp_path / "truncated.jpg").write_bytes(good[:len(good) // 2])
-    (tmp_path / "zero.png").write_bytes(_png_header_only(0, 0))
+    (tmp_path / "zero.png").write_bytes(png_declaring(0, 0))
     Image.new("L", (1, 1)).save(tmp_path / "one.png")
     Image.new("L", (5, 1)).save(tmp_path / "line.png")
     (tmp_path / "folder.png").mkdir()

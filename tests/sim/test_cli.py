@@ -8,10 +8,8 @@ import csv
 import json
 import os
 import socket
-import struct
 import subprocess
 import sys
-import zlib
 
 import numpy as np
 import pytest
@@ -23,6 +21,7 @@ from harris_fpga.config import HarrisConfig
 from harris_fpga.image import default_image_path, load_gray
 from harris_fpga.model import STAGES, corners_from_stages, harris_stages
 from harris_fpga.reference import agreement, skimage_corners, strongest
+from tests.images import png_declaring
 
 EARLIER = {"corners.csv": b"x,y,score\n1,2,3\n", "report.json": b"{}\n"}
 
@@ -184,14 +183,6 @@ def test_interrupted_run_writes_nothing(tmp_path, crop_png, capsys, monkeypatch)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["crop.png", "out"]
 
 
-def _png_declaring(width, height):
-    """A PNG whose header declares width × height: Pillow refuses to write a 0×0 image."""
-    def chunk(kind, data):
-        return (struct.pack(">I", len(data)) + kind + data
-                + struct.pack(">I", zlib.crc32(kind + data) & 0xFFFFFFFF))
-    return (b"\x89PNG\r\n\x1a\n"
-            + chunk(b"IHDR", struct.pack(">IIBBBBB", width, height, 8, 0, 0, 0, 0))
-            + chunk(b"IDAT", zlib.compress(b"")) + chunk(b"IEND", b""))
 
 
 def _bad_images(tmp_path):
@@ -199,7 +190,7 @@ def _bad_images(tmp_path):
     (tmp_path / "empty.jpg").write_bytes(b"")
     (tmp_path / "text.jpg").write_text("hello\n")
     (tmp_path / "truncated.jpg").write_bytes(good[: len(good) * 2 // 3])
-    (tmp_path / "zero.png").write_bytes(_png_declaring(0, 0))
+    (tmp_path / "zero.png").write_bytes(png_declaring(0, 0))
     Image.new("L", (1, 1)).save(tmp_path / "one.png")
     Image.new("L", (33, 8)).save(tmp_path / "wide.png")
     return tmp_path
