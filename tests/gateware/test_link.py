@@ -63,6 +63,19 @@ def test_link_two_frames_back_to_back_with_new_sizes_and_thresholds():
     assert frames[2].problems(pixel_crc(tiny)) == [] and frames[2].start.width == 2
 
 
+def test_link_single_line_column_and_pixel_frames():
+    # The parser's end-of-line and end-of-frame lookahead at its smallest sizes.
+    grays = [_crop(50, 50, h=1, w=7), _crop(50, 50, h=6, w=1), _crop(50, 50, h=1, w=1)]
+    frames, _, _ = SimulatedLink(CONFIG).run([b"".join(encode_frame(g, 0) for g in grays)],
+                                             frames=3)
+    assert len(frames) == 3
+    for frame, gray in zip(frames, grays):
+        assert frame.problems(pixel_crc(gray)) == []
+        assert (frame.start.width, frame.start.height) == (gray.shape[1], gray.shape[0])
+        np.testing.assert_array_equal(frame.corners.reshape(-1, 3),
+                                      _model_corners(gray, CONFIG).reshape(-1, 3))
+
+
 def test_corrupted_pixel_byte_spoils_only_its_own_frame():
     bad, good = _crop(100, 200), _crop(200, 100)
     sent = bytearray(encode_frame(bad, 0))
