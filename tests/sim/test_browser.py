@@ -173,7 +173,11 @@ def stop(proc):
 def test_web_viewer_shows_the_stages(tmp_path):
     browser = find_browser()
     if browser is None:
-        pytest.skip(f"no headless browser installed (looked for {', '.join(BROWSERS)})")
+        # CI installs Chromium (.ci/run), so there a missing browser is a failure.
+        missing = f"no headless browser installed (looked for {', '.join(BROWSERS)})"
+        if os.environ.get("CI"):
+            pytest.fail(missing)
+        pytest.skip(missing)
     image = tmp_path / "crop.png"
     Image.fromarray(load_gray(default_image_path())[20:68, 100:164]).save(image)
     proc, url = serve_dashboard(image, tmp_path / "out")
