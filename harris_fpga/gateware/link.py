@@ -115,17 +115,13 @@ class FrameParser(wiring.Component):
         first = Signal()
 
         byte = self.i.payload
-        # Whether the next pixel ends its line, or the frame, is worked out one pixel ahead and
-        # held in registers: comparing the counters with the header when the pixel is taken
-        # made the longest path of the whole board.
-        last_col = Signal()
-        last_row = Signal()
+        # Compared as x + 1 == width: the incrementer is there anyway, a decrement is not.
         x_next = (x + 1)[:16]
         y_next = (y + 1)[:16]
-        eol = last_col
+        eol = x_next == fields.width
         m.d.comb += [
             self.o.payload.eol.eq(eol),
-            self.o.payload.eof.eq(eol & last_row),
+            self.o.payload.eof.eq(eol & (y_next == fields.height)),
             self.threshold.eq(fields.threshold),
             self.start.payload.width.eq(fields.width),
             self.start.payload.height.eq(fields.height),
@@ -134,10 +130,9 @@ class FrameParser(wiring.Component):
 
         pixel_taken = self.o.valid & self.o.ready
         with m.If(pixel_taken):
-            m.d.sync += [x.eq(x_next), first.eq(0), last_col.eq(x + 2 == fields.width)]
+            m.d.sync += [x.eq(x_next), first.eq(0)]
             with m.If(eol):
-                m.d.sync += [x.eq(0), y.eq(y_next), last_col.eq(fields.width == 1),
-                             last_row.eq(y + 2 == fields.height)]
+                m.d.sync += [x.eq(0), y.eq(y_next)]
             with m.If(first):
                 m.d.sync += self.start.valid.eq(1)
         with m.If(self.start.valid & self.start.ready):
@@ -177,8 +172,7 @@ class FrameParser(wiring.Component):
                         & (fields.width >= 1) & (fields.width <= self._max_width)
                         & (fields.height >= 1) & ~fields.threshold[31])
                 with m.If(good):
-                    m.d.sync += [x.eq(0), y.eq(0), status.eq(0), idle.eq(0), first.eq(1),
-                                 last_col.eq(fields.width == 1), last_row.eq(fields.height == 1)]
+                    m.d.sync += [x.eq(0), y.eq(0), status.eq(0), idle.eq(0), first.eq(1)]
                     m.next = "Wait"
                 with m.Else():
                     m.next = "Hunt"
