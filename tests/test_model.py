@@ -10,7 +10,7 @@ from harris_fpga.reference import agreement, skimage_corners, strongest
 from harris_fpga.model import corners_from_stages
 from tests.images import PHOTOS, photo
 
-# F1 of the model's 500 strongest corners against scikit-image's (issue floor: 0.90 for 5×5,
+# F1 of the model's 500 strongest corners against scikit-image's (required: at least 0.90 for 5×5,
 # 0.87 for 3×3; floating point with the same binomial kernels reaches about 0.94-0.97).
 F1_FLOOR = {5: 0.90, 3: 0.87}
 
