@@ -55,8 +55,8 @@ def _arguments():
                         help="UART rate of the bitstream (default %(default)s)")
     parser.add_argument("--timeout", type=float, default=5.0,
                         help="seconds of silence from the board before giving up (default 5)")
-    parser.add_argument("--gaussian", type=int, choices=(3, 5), default=5,
-                        help="with --sim: Gaussian window (default 5)")
+    parser.add_argument("--gaussian", type=int, choices=(3, 5), default=HarrisConfig.gaussian,
+                        help=f"with --sim: Gaussian window (default {HarrisConfig.gaussian})")
     parser.add_argument("--max-width", type=int,
                         help="with --sim: longest line the design holds (default: the image's)")
     return parser
