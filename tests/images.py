@@ -4,16 +4,13 @@ import struct
 import zlib
 
 import numpy as np
-import skimage.data
-from PIL import Image
+
+from harris_fpga.bench import frames
 
 PHOTOS = ("camera", "astronaut", "coffee")
 
 
-def photo(name):
-    """A bundled photo as 8-bit gray (Pillow's luma for colour ones)."""
-    img = getattr(skimage.data, name)()
-    return np.asarray(Image.fromarray(img).convert("L")) if img.ndim == 3 else img
+photo = frames.photo
 
 
 def crop(name, h, w, y=None, x=None):

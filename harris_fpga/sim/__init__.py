@@ -26,7 +26,8 @@ def simulate(gray, config=HarrisConfig(), backend="pysim", stall=0.0, seed=0, pr
     seed : int
         Seed of the stall pattern.
     progress : callable(rows_done, partial SimResult), optional
-        Called as each row of taps comes out.
+        Called as each row of taps comes out. The partial result's arrays are the engine's
+        own, filled up to that row: copy what must outlive the call.
     vcd : str, optional
         Waveform file (pysim only).
 

@@ -23,8 +23,8 @@ from ..image import ImageError, default_image_path, load_gray
 from ..model import STAGES, corners_from_stages, harris_stages
 from ..outputs import make_report, write_outputs
 from ..reference import agreement, skimage_corners, strongest
+from . import BACKENDS
 
-BACKENDS = ("pysim", "verilator")
 
 #: Reference corners compared, as in the project's agreement measure.
 _REFERENCE_PEAKS = 500

@@ -66,16 +66,17 @@ class _Frame:
         self.last_out = max(self.last_out or cycle, cycle)
 
     def result(self, wall_s):
+        """The frame so far; its arrays are the live ones, filled in as rows come out."""
         corners = np.array(self.corners, dtype=np.int64).reshape(-1, 3)
         cycles = 0 if self.last_out is None else self.last_out - self.first_in + 1
-        return SimResult(stages={k: v.copy() for k, v in self.stages.items()}, corners=corners,
-                         cycles=int(cycles), pixel_cycles=self.pixel_cycles.copy(),
+        return SimResult(stages=self.stages, corners=corners,
+                         cycles=int(cycles), pixel_cycles=self.pixel_cycles,
                          corner_cycles=np.array(self.corner_cycles, dtype=np.int64),
                          backend="pysim", wall_s=wall_s)
 
 
 def run_pysim_frames(frames, config=HarrisConfig(), *, stall=0.0, seed=0, progress=None,
-                     vcd=None, dut=None):
+                     vcd=None, dsp_multipliers=None):
     """Stream several frames back to back through the detector.
 
     Parameters
@@ -88,14 +89,14 @@ def run_pysim_frames(frames, config=HarrisConfig(), *, stall=0.0, seed=0, progre
     progress : callable(frame_index, rows_done, partial SimResult), optional
     vcd : str, optional
         Path of a VCD waveform to write.
-    dut : HarrisDetector, optional
-        A detector elaborated with other options than the default (it must have taps).
+    dsp_multipliers : int, optional
+        Passed to :class:`~harris_fpga.gateware.core.HarrisDetector`.
 
     Returns
     -------
     list of SimResult
     """
-    dut = HarrisDetector(config, taps=True) if dut is None else dut
+    dut = HarrisDetector(config, taps=True, dsp_multipliers=dsp_multipliers)
     layout = tap_layout()
     rng = np.random.default_rng(seed)
     inputs = [(_pixel_words(g), thr) for g, thr in frames]

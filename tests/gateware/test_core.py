@@ -90,11 +90,8 @@ def test_squares_from_logic_are_bit_exact(config, budget):
     gray = extremes(10, 14)["noise"]
     dut = HarrisDetector(config, taps=True, dsp_multipliers=budget)
     assert dut.lut_squares == HarrisDetector.multipliers(config) - budget
-    assert_bit_exact(simulate_dut(dut, gray), gray, config)
-
-
-def simulate_dut(dut, gray):
-    return run_pysim_frames([(gray, dut.config.threshold)], dut.config, dut=dut)[0]
+    result = run_pysim_frames([(gray, config.threshold)], config, dsp_multipliers=budget)[0]
+    assert_bit_exact(result, gray, config)
 
 
 @pytest.mark.parametrize("budget", [5, -1, 8.0])

@@ -1,3 +1,5 @@
+from dataclasses import replace
+
 import numpy as np
 import pytest
 from amaranth.sim import Simulator
@@ -9,7 +11,7 @@ from harris_fpga.gateware.link import (STATUS_FRAMING, STATUS_TIMEOUT, FramePars
 from harris_fpga.link.protocol import (RecordDecoder, StartRecord, crc16, encode_frame,
                                        encode_header, pixel_crc)
 from harris_fpga.link.simlink import SimulatedLink, uart_reader, uart_write
-from harris_fpga.model import harris_stages
+from harris_fpga.model import corners_from_stages, harris_stages
 from tests.streams import stream_get, stream_put
 
 CONFIG = HarrisConfig(max_width=24, gaussian=3)
@@ -20,11 +22,7 @@ def _crop(y, x, h=16, w=20):
 
 
 def _model_corners(gray, config, threshold=0):
-    stages = harris_stages(gray, HarrisConfig(max_width=config.max_width,
-                                              gaussian=config.gaussian, k=config.k,
-                                              threshold=threshold))
-    ys, xs = np.nonzero(stages["mask"])
-    return np.stack([xs, ys, stages["score"][ys, xs]], axis=1)
+    return corners_from_stages(harris_stages(gray, replace(config, threshold=threshold)))
 
 
 def _assert_exact(frame, gray, config, threshold=0):

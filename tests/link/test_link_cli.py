@@ -14,13 +14,11 @@ from skimage import data
 from harris_fpga import HarrisConfig
 from harris_fpga.link.__main__ import main
 from harris_fpga.link.protocol import HEADER_SIZE, SYNC, crc16
-from harris_fpga.model import harris_stages
+from harris_fpga.model import corners_from_stages, harris_stages
 
 
 def _model_corners(gray, config):
-    stages = harris_stages(gray, config)
-    ys, xs = np.nonzero(stages["mask"])
-    return np.stack([xs, ys, stages["score"][ys, xs]], axis=1)
+    return corners_from_stages(harris_stages(gray, config))
 
 
 @pytest.fixture
