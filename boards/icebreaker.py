@@ -21,18 +21,17 @@ from harris_fpga.gateware.link import SerialDetector
 
 #: Defaults: 1024-pixel lines, the 3×3 window, 3 Mbaud (the FT2232H runs it reliably) and a
 #: 24 MHz core clock, an exact 8 clocks per bit. The clock is what timing closes at with margin
-#: (nextpnr reached 27.5 MHz; the longest path is the UART frame parser's pixel counting, the
+#: (the build reports the fmax; the longest path is the UART frame parser's pixel counting, the
 #: core's own paths are shorter), short of the 50 MHz aimed at. 1024 rather than 640: the line
-#: buffers then
-#: fill their block RAMs exactly, which measured fewer logic cells than 640 (no read-data
-#: multiplexers across a part-used RAM), at 25 of the 30 block RAMs; 1280 needs 31. The 5×5
-#: window and logic multipliers measured far larger (see the README's table).
+#: buffers then fill their block RAMs exactly, so no read-data multiplexers join part-used
+#: RAMs, which costs fewer logic cells; 1280 needs more block RAM than the UP5K has. The 5×5
+#: window does not fit (``--gaussian 5`` fails placement).
 DEFAULTS = dict(max_width=1024, gaussian=3, clock_mhz=24.0, baud=3_000_000)
 
 #: SB_MAC16 blocks on the UP5K.
 DSPS = 8
 
-#: Multipliers on the DSPs, and abc9's flip-flop-aware mapping, which measured 2 % fewer logic
+#: Multipliers on the DSPs, and abc9's flip-flop-aware mapping, which packs into fewer logic
 #: cells than without it.
 SYNTH_OPTS = ["-dsp", "-dff"]
 

@@ -18,9 +18,10 @@ class HarrisConfig:
     gaussian : int
         Size of the binomial window: 3 ([1 2 1]/4 per axis) or 5 ([1 4 6 4 1]/16 per axis).
         The default is 3 because that is what fits the iCE40 UP5K: a 5×5 window needs 18
-        multipliers against the UP5K's 8 DSPs, and with the other 10 built from logic the core
-        alone synthesises to 5 111 LUT4 of the 5 280 there are, before the UART link. The ECP5
-        build uses 5, which agrees better with scikit-image.
+        multipliers against the UP5K's 8 DSPs, and with the other 10 built from logic the
+        iCEBreaker design needs 7 004 logic cells of the 5 280 there are (``python
+        boards/icebreaker.py --gaussian 5`` fails placement). The ECP5 build uses 5, which
+        agrees better with scikit-image.
     k : Fraction or float or str
         Harris sensitivity. It must be an exact dyadic fraction (``n / 2**b``) in (0, 1/4), so
         that ``k·trace²`` is a shift-and-add in the gateware; the denominator is at most 2**16
