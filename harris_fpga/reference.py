@@ -5,10 +5,14 @@ from scipy.spatial import cKDTree
 
 from .config import HarrisConfig
 
-__all__ = ["skimage_corners", "strongest", "agreement"]
+__all__ = ["PEAKS", "TOLERANCE", "skimage_corners", "strongest", "agreement"]
+
+#: The agreement measure: the strongest corners of each side, matched within 2 pixels.
+PEAKS = 500
+TOLERANCE = 2
 
 
-def skimage_corners(gray, config=HarrisConfig(), num_peaks=500):
+def skimage_corners(gray, config=HarrisConfig(), num_peaks=PEAKS):
     """The reference: ``corner_peaks(corner_harris(gray, k, sigma), min_distance=1, ...)``.
 
     sigma is the standard deviation of the configured binomial window (1 for 5×5, √0.5 for
@@ -21,14 +25,14 @@ def skimage_corners(gray, config=HarrisConfig(), num_peaks=500):
     return rc[:, ::-1].astype(np.int64)
 
 
-def strongest(corners, n=500):
+def strongest(corners, n=PEAKS):
     """The ``n`` highest-scoring (x, y, score) records as (x, y), ties kept in raster order."""
     corners = np.asarray(corners).reshape(-1, 3)
     order = np.argsort(-corners[:, 2], kind="stable")[:n]
     return corners[order, :2]
 
 
-def agreement(ours, reference, tolerance=2):
+def agreement(ours, reference, tolerance=TOLERANCE):
     """Precision, recall and F1 of two (x, y) point sets, matched within a Chebyshev distance.
 
     A point counts as found when the other set has a point within ``tolerance`` pixels along

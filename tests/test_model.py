@@ -6,7 +6,7 @@ import pytest
 
 from harris_fpga import HarrisConfig
 from harris_fpga.model import STAGES, harris_stages
-from harris_fpga.reference import agreement, skimage_corners, strongest
+from harris_fpga.reference import PEAKS, agreement, skimage_corners, strongest
 from harris_fpga.model import corners_from_stages
 from tests.images import PHOTOS, photo
 
@@ -20,9 +20,9 @@ F1_FLOOR = {5: 0.90, 3: 0.87}
 def test_agreement_with_scikit_image(name, gaussian):
     gray = photo(name)
     cfg = HarrisConfig(max_width=gray.shape[1], gaussian=gaussian)
-    ours = strongest(corners_from_stages(harris_stages(gray, cfg)), 500)
-    ref = skimage_corners(gray, cfg, 500)
-    assert len(ours) == len(ref) == 500
+    ours = strongest(corners_from_stages(harris_stages(gray, cfg)), PEAKS)
+    ref = skimage_corners(gray, cfg, PEAKS)
+    assert len(ours) == len(ref) == PEAKS == 500
     assert agreement(ours, ref)["f1"] >= F1_FLOOR[gaussian]
 
 

@@ -10,15 +10,11 @@ import numpy as np
 
 from ..config import HarrisConfig
 from ..model import corners_from_stages, harris_stages
-from ..reference import agreement, skimage_corners, strongest
+from ..reference import PEAKS, TOLERANCE, agreement, skimage_corners, strongest
 from .checkerboard import localisation, render_checkerboard
 from .frames import PHOTOS, centre_crop, photo
 
-__all__ = ["REFERENCE_PEAKS", "TOLERANCE", "photo_agreement", "checkerboard_accuracy"]
-
-#: The agreement measure: the strongest corners of each side, matched within 2 pixels.
-REFERENCE_PEAKS = 500
-TOLERANCE = 2
+__all__ = ["photo_agreement", "checkerboard_accuracy"]
 
 #: Samples per pixel along each axis when rendering the checkerboard.
 SUPERSAMPLE = 8
@@ -55,8 +51,8 @@ def photo_agreement(*, gaussians, crop=None, log):
         row = dict(photo=name, size=[gray.shape[1], gray.shape[0]])
         for gaussian in gaussians:
             config = HarrisConfig(max_width=max(gray.shape[1], 2), gaussian=gaussian)
-            ours = strongest(corners_from_stages(harris_stages(gray, config)), REFERENCE_PEAKS)
-            ref = skimage_corners(gray, config, num_peaks=REFERENCE_PEAKS)
+            ours = strongest(corners_from_stages(harris_stages(gray, config)), PEAKS)
+            ref = skimage_corners(gray, config, num_peaks=PEAKS)
             row[f"g{gaussian}"] = agreement(ours, ref, tolerance=TOLERANCE)
         rows.append(row)
     return rows

@@ -22,12 +22,8 @@ from ..dashboard import VIEWERS, Dashboard, display_available, display_scales
 from ..image import ImageError, default_image_path, load_gray
 from ..model import STAGES, corners_from_stages, harris_stages
 from ..outputs import make_report, write_outputs
-from ..reference import agreement, skimage_corners, strongest
+from ..reference import PEAKS, agreement, skimage_corners, strongest
 from . import BACKENDS
-
-
-#: Reference corners compared, as in the project's agreement measure.
-_REFERENCE_PEAKS = 500
 
 
 class _UsageError(Exception):
@@ -215,7 +211,7 @@ def _run(args):
         print(hint, file=sys.stderr)
 
     model = harris_stages(gray, config)
-    reference_corners = skimage_corners(gray, config, num_peaks=_REFERENCE_PEAKS)
+    reference_corners = skimage_corners(gray, config, num_peaks=PEAKS)
     dashboard = None
     if viewer != "none" or args.save_rrd is not None:
         dashboard = Dashboard(gray=gray, scales=display_scales(model), viewer=viewer,
@@ -242,7 +238,7 @@ def _run(args):
             bar.update(width * height - bar.n)
 
         mismatches = _mismatches(result, model)
-        reference = agreement(strongest(result.corners, _REFERENCE_PEAKS), reference_corners)
+        reference = agreement(strongest(result.corners, PEAKS), reference_corners)
         report = make_report(result=result, config=config, bit_exact=not mismatches,
                              reference=reference, wall_s=wall_s)
         write_outputs(args.out, gray=gray, result=result, report=report)
