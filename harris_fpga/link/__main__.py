@@ -11,6 +11,9 @@ With a budget, the first frame is sent with the threshold the budget would pick 
 the image once (:func:`harris_fpga.model.primed_threshold`) and the budget off, so that its
 corners are those of the second frame of a still scene; later frames (``--frames``) carry the
 budget, and the board picks their thresholds itself.
+
+The defaults are those of :data:`harris_fpga.config.FRONT_END`, as for ``python -m
+harris_fpga.sim``; with ``--sim``, the simulated board has its units, as the ULX3S build does.
 """
 
 import argparse
@@ -25,7 +28,7 @@ import numpy as np
 import serial
 from tqdm import tqdm
 
-from ..config import HarrisConfig
+from ..config import FRONT_END, HarrisConfig
 from ..image import ImageError, load_gray
 from ..model import harris_sequence, primed_threshold
 from ..outputs import OutputDir, config_dict, corners_csv, overlay_image
@@ -35,12 +38,6 @@ from .simlink import SIM_BAUD, SIM_CLK_FREQ, SimulatedLink
 
 #: Files written into the output directory.
 OUTPUT_FILES = ("corners.csv", "overlay.png", "report.json")
-
-#: Corners per frame asked for by default.
-DEFAULT_BUDGET = 500
-
-#: The simulated board's units: those of the ULX3S build.
-SIM_DESIGN = HarrisConfig(cell=32, per_cell=8, subpixel=True, budget_unit=True)
 
 #: Amaranth's simulator on the whole board top (UART, parser, detector, serializer), in clock
 #: cycles per second as measured on a quiet 2-core machine, for the estimate printed up front.
@@ -69,7 +66,7 @@ def _arguments():
     parser.add_argument("--threshold", type=int, default=0,
                         help="corner threshold in score units; with a budget, where the budget "
                              "starts (default 0)")
-    parser.add_argument("--budget", type=int, default=DEFAULT_BUDGET,
+    parser.add_argument("--budget", type=int, default=FRONT_END.budget,
                         help="corners wanted per frame, on a board with the budget unit; 0 "
                              "keeps --threshold (default %(default)s)")
     parser.add_argument("--all-maxima", action="store_true",
@@ -84,10 +81,10 @@ def _arguments():
                         help=f"with --sim: Gaussian window (default {HarrisConfig.gaussian})")
     parser.add_argument("--max-width", type=int,
                         help="with --sim: longest line the design holds (default: the image's)")
-    parser.add_argument("--cell", type=int, default=SIM_DESIGN.cell,
+    parser.add_argument("--cell", type=int, default=FRONT_END.cell,
                         help="with --sim: grid cell side in pixels, 0 for no grid selection "
                              "(default %(default)s)")
-    parser.add_argument("--per-cell", type=int, default=SIM_DESIGN.per_cell,
+    parser.add_argument("--per-cell", type=int, default=FRONT_END.per_cell,
                         help="with --sim: corners each cell keeps (default %(default)s)")
     return parser
 
@@ -113,7 +110,7 @@ def _run_sim(args, gray):
     _height, width = gray.shape
     design = HarrisConfig(max_width=args.max_width or width, gaussian=args.gaussian,
                           cell=args.cell or None, per_cell=args.per_cell,
-                          subpixel=SIM_DESIGN.subpixel, budget_unit=SIM_DESIGN.budget_unit)
+                          subpixel=FRONT_END.subpixel, budget_unit=FRONT_END.budget_unit)
     if width > design.max_width:
         raise ValueError(f"the image is {width} pixels wide; the design holds {design.max_width}")
     configs = _frames(args, gray, design)

@@ -272,3 +272,11 @@ def test_critical_path_in_design_names(tmp_path):
         "to": "link.parser.fsm_state", "to_input": "clock enable", "to_source": None,
         "delay_ns": 5.9, "logic_ns": 2.4, "routing_ns": 3.5, "logic_levels": 1,
         "through": ["link.parser.eol"]}
+
+
+def test_ulx3s_builds_the_front_end_of_the_main_command():
+    from harris_fpga.config import FRONT_END
+    defaults = _board("ulx3s").DEFAULTS
+    assert (defaults["cell"], defaults["per_cell"], defaults["subpixel"],
+            defaults["budget_unit"]) == (FRONT_END.cell, FRONT_END.per_cell,
+                                         FRONT_END.subpixel, FRONT_END.budget_unit)

@@ -202,3 +202,11 @@ def test_module_entry_point(tmp_path):
     result = subprocess.run([sys.executable, "-m", "harris_fpga.link", "--help"],
                             capture_output=True, text=True, check=True)
     assert "--port" in result.stdout and "--sim" in result.stdout
+
+
+def test_defaults_are_the_front_end_of_the_main_command():
+    from harris_fpga.config import FRONT_END
+    from harris_fpga.link.__main__ import _arguments
+    args = _arguments().parse_args(["--sim", "image.png", "--out", "out"])
+    assert (args.budget, args.cell, args.per_cell) == (
+        FRONT_END.budget, FRONT_END.cell, FRONT_END.per_cell)
