@@ -1,136 +1,29 @@
-"""Every fixed-point width of the pipeline, derived from the worst case of an 8-bit input.
+"""The Amaranth shapes of the pipeline's fixed-point values.
 
-The gateware takes its signal shapes from here and the tests drive these bounds, so a width
-can only change in one place. All arithmetic is exact integer arithmetic except the
-deliberate floor shifts marked below, which the model reproduces.
-
-=========  ==========================================  ========================  ==========
-signal     definition                                  worst-case range          shape
-=========  ==========================================  ========================  ==========
-gray       input pixel                                 [0, 255]                  u8
-ix, iy     Sobel [-1 0 1]x[1 2 1] correlation          [-1020, 1020]             s11
-ixx, iyy   ix², iy²                                    [0, 1 040 400]            u20
-ixy        ix·iy                                       [-1 040 400, 1 040 400]   s21
-gsum       binomial sum, weights total 16 or 256       |ixx|·256 < 2**28         s30 (G5)
-gxx, gyy   gsum >> (log2 weights + 5)   floor shift 1  [0, 32 512]               u15
-gxy        same                                        [-32 513, 32 512]         s16
-det        gxx·gyy − gxy²                              (-2**30, 2**30)           s31
-trace      gxx + gyy                                   [0, 65 024]               u16
-score      det − ((k_num·trace²) >> k_shift)  floor 2  see score_bounds, ⊂ s32  s32
-=========  ==========================================  ========================  ==========
-
-Sub-pixel fit (per axis, on the three scores a, b, c across the corner b; ``u = b − a`` and
-``v = b − c`` are ≥ 0 at a local maximum, so the offset ``(u − v) / (2·(u + v))`` is in [−½, ½]):
-
-=========  ==========================================  ========================  ==========
-u, v       b − a, b − c                                [0, 1 953 093 377]        u31
-shift      max(0, bit_length(u | v) − NORM)            [0, 31 − NORM]
-u′, v′     u >> shift, v >> shift      floor shift 3   [0, 2**NORM)              u(NORM)
-q2         ⌊|u′ − v′|·2**F / (u′ + v′)⌋               [0, 2**F]                 u(F+1)
-offset     ±((q2 + 1) >> 1), sign of u′ − v′           [−2**(F−1), 2**(F−1)]     s(F+1)
-=========  ==========================================  ========================  ==========
-
-F is :data:`SUBPIXEL_BITS`: the offset is in units of 1/2**F px, and NORM is
-:data:`SUBPIXEL_NORM`. Floor shift 3 keeps the divider NORM + 2 bits wide: ``u′ + v′ ≥
-2**(NORM − 1)`` whenever it shifts, so the truncation moves the offset by less than
-``2**(1 − NORM)`` px (a quarter of a unit), and the rounding by at most half a unit.
-The RTL and the model take the same integer steps.
-
-Floor shift 1 divides by the kernel's total weight (making ``g`` a weighted mean) and by a
-further 32, which bounds ``gxx`` and ``gyy`` below 2**15 so that every multiplier of the score
-is at most 16×16 bits unsigned (one iCE40 SB_MAC16, one ECP5 MULT18X18D each). Floor shift 2
-is k's denominator; ``k < 1/4`` keeps ``k·trace² < 2**30``.
+Each width is derived, documented and proven in :mod:`harris_fpga.widths`, plain Python that
+the model and the host import; this module adds only the signedness Amaranth needs, and
+re-exports the integers so that the gateware reads its fixed point from one namespace.
 """
 
 from amaranth.hdl import signed, unsigned
 
-__all__ = [
-    "GRAY", "GRAD", "SQUARE", "CROSS", "G_EXTRA_SHIFT", "G_DIAG", "G_CROSS",
-    "DET", "TRACE", "SCORE", "binomial", "g_shift", "score_bounds",
-    "SUBPIXEL_BITS", "SUBPIXEL_NORM", "DIFF", "OFFSET",
-    "HIST_MANTISSA", "HIST_BINS", "HIST_COUNT", "BUDGET", "BUDGET_STEP", "hist_bin",
-    "hist_floor",
-]
+from . import widths as _w
+from .widths import *  # noqa: F403  (the integers, re-exported)
 
-GRAY = unsigned(8)
-GRAD = signed(11)          # |Sobel| <= 4·255 = 1020
-SQUARE = unsigned(20)      # 1020² = 1 040 400 < 2**20
-CROSS = signed(21)
-G_EXTRA_SHIFT = 5          # 1 040 400 >> 5 = 32 512 < 2**15
-G_DIAG = unsigned(15)
-G_CROSS = signed(16)       # floor(-1 040 400 / 32) = -32 513
-DET = signed(31)           # 32 513² < 2**30
-TRACE = unsigned(16)       # 2·32 512 = 65 024 < 2**16
-SCORE = signed(32)         # det − k·trace² > -(2**30 + 2**28)
+__all__ = ["GRAY", "GRAD", "SQUARE", "CROSS", "G_DIAG", "G_CROSS", "DET", "TRACE", "SCORE",
+           "DIFF", "OFFSET", "HIST_COUNT", "BUDGET"]
+__all__ += _w.__all__
 
-SUBPIXEL_BITS = 5         # offsets in 1/32 px
-SUBPIXEL_NORM = 8         # significant bits of u′, v′ at the divider
-DIFF = unsigned(31)       # b − a of two scores with b ≥ a: < 842 320 896 + 1 110 772 481 < 2**31
-OFFSET = signed(SUBPIXEL_BITS + 1)
-
-# The corner budget's histogram of kept scores: each bin is one value of a small unsigned float
-# with HIST_MANTISSA mantissa bits (1/8 octave), so the bins are log-spaced and their edges are
-# cheap to decode. Bin 0 holds score 0, which no kept corner has (a corner needs score > t ≥ 0).
-HIST_MANTISSA = 3
-HIST_COUNT = unsigned(16)     # per-bin count, saturating
-BUDGET = unsigned(16)         # target corners per frame; 0 turns the budget off
-BUDGET_STEP = 2               # a short frame lowers its threshold by 2**2 × its count's log gap
-
-SQUARE_MAX = 1020 ** 2
-G_DIAG_MAX = SQUARE_MAX >> G_EXTRA_SHIFT          # 32 512
-G_CROSS_MIN = (-SQUARE_MAX) >> G_EXTRA_SHIFT      # -32 513
-
-
-def binomial(size):
-    """The 1-D binomial kernel of ``size`` taps: [1 2 1] or [1 4 6 4 1]."""
-    row = [1]
-    for _ in range(size - 1):
-        row = [a + b for a, b in zip([0] + row, row + [0])]
-    return row
-
-
-def g_shift(size):
-    """Floor shift 1: divides the 2-D binomial sum by its total weight and by 2**5."""
-    return 2 * (sum(binomial(size)).bit_length() - 1) + G_EXTRA_SHIFT
-
-
-def score_bounds(config):
-    """Exact (min, max) of the score over the g ranges above.
-
-    For k < 1/4, ``ac − k(a + c)²`` grows with both a and c, so the maximum is at
-    a = c = max, b = 0; the minimum is at c = 0, a = max, b = min.
-    """
-    lo = -(G_CROSS_MIN ** 2) - ((config.k_num * G_DIAG_MAX ** 2) >> config.k_shift)
-    hi = G_DIAG_MAX ** 2 - ((config.k_num * (2 * G_DIAG_MAX) ** 2) >> config.k_shift)
-    return lo, hi
-
-
-def hist_bin(value):
-    """The histogram bin of an unsigned value: a float code with :data:`HIST_MANTISSA` bits.
-
-    Values below ``2**HIST_MANTISSA`` have a bin each; above, a bin spans 1/2**HIST_MANTISSA of
-    an octave. The code is monotonic in the value, so bins sort like the values they hold.
-    Works elementwise on int64 numpy arrays as well as on ints.
-    """
-    import numpy as np
-    m = HIST_MANTISSA
-    v = np.asarray(value, dtype=np.int64)
-    e = np.zeros_like(v)
-    for k in range(33):                            # bit_length − 1 of a u33, elementwise
-        e = np.where(v >> k != 0, k, e)
-    top = np.where(e >= m, (v >> np.maximum(e - m, 0)), v)
-    code = np.where(e >= m, (e - m + 1) * (1 << m) + top - (1 << m), v)
-    return int(code) if np.ndim(code) == 0 else code
-
-
-def hist_floor(code):
-    """The least value of bin ``code``: the inverse of :func:`hist_bin` on bin edges."""
-    m = HIST_MANTISSA
-    if code < 1 << m:
-        return code
-    e = (code >> m) + m - 1
-    return ((1 << m) + (code & ((1 << m) - 1))) << (e - m)
-
-
-#: Bins of a histogram of u31 scores: codes 0 .. hist_bin(2**31 − 1).
-HIST_BINS = hist_bin(2 ** 31 - 1) + 1
+GRAY = unsigned(_w.GRAY_BITS)
+GRAD = signed(_w.GRAD_BITS)
+SQUARE = unsigned(_w.SQUARE_BITS)
+CROSS = signed(_w.CROSS_BITS)
+G_DIAG = unsigned(_w.G_DIAG_BITS)
+G_CROSS = signed(_w.G_CROSS_BITS)
+DET = signed(_w.DET_BITS)
+TRACE = unsigned(_w.TRACE_BITS)
+SCORE = signed(_w.SCORE_BITS)
+DIFF = unsigned(_w.DIFF_BITS)
+OFFSET = signed(_w.OFFSET_BITS)
+HIST_COUNT = unsigned(_w.HIST_COUNT_BITS)
+BUDGET = unsigned(_w.BUDGET_BITS)

@@ -1,12 +1,12 @@
 """The golden model: every stage of the pipeline in vectorised integer numpy.
 
 The gateware matches it bit for bit at every stage; the tests, the CLI and the benchmarks all
-import it. Widths and the two floor shifts are those of :mod:`harris_fpga.fixedpoint`.
+import it. Widths and the two floor shifts are those of :mod:`harris_fpga.widths`.
 """
 
 import numpy as np
 
-from . import fixedpoint as fx
+from . import widths as fx
 from .config import HarrisConfig
 
 __all__ = ["STAGES", "CORNER_FIELDS", "harris_stages", "harris_sequence", "maxima_records",
@@ -83,7 +83,7 @@ def _bit_length(v):
 
 
 def _axis_offset(a, b, c, inside):
-    """One axis of the sub-pixel fit, in the integer steps of :mod:`harris_fpga.fixedpoint`."""
+    """One axis of the sub-pixel fit, in the integer steps of :mod:`harris_fpga.widths`."""
     u, v = b - a, b - c
     shift = np.maximum(0, _bit_length(u | v) - fx.SUBPIXEL_NORM)
     u, v = u >> shift, v >> shift
@@ -98,7 +98,7 @@ def subpixel_offsets(score, xs, ys):
     neighbours: ``(a − c) / (2·(a − 2b + c))``, written ``(u − v) / (2·(u + v))`` with
     ``u = b − a``, ``v = b − c``. Both are ≥ 0 at a local maximum and ``u > 0`` (a corner beats
     the neighbour before it strictly), so the offset lies in [−½, ½], reaching ½ only towards an
-    equal neighbour after it. u and v are cut to :data:`~harris_fpga.fixedpoint.SUBPIXEL_NORM`
+    equal neighbour after it. u and v are cut to :data:`~harris_fpga.widths.SUBPIXEL_NORM`
     significant bits (one shift for both) and the quotient rounded half away from zero. An axis
     whose neighbour lies outside the image gets offset 0.
     """
@@ -143,7 +143,7 @@ def budget_threshold(kept_scores, threshold, target):
     """The next frame's threshold under a budget of ``target`` corners.
 
     The scores of the corners a frame kept at threshold t, counted in the log-spaced bins of
-    :func:`~harris_fpga.fixedpoint.hist_bin`, give the exact count that any higher threshold
+    :func:`~harris_fpga.widths.hist_bin`, give the exact count that any higher threshold
     would have kept: a threshold applied before the cells only removes members of a cell, never
     promotes a weaker corner, so the set kept at t′ > t is the set kept at t less the scores
     ≤ t′. Hence:

@@ -31,7 +31,7 @@ from dataclasses import asdict
 import numpy as np
 from PIL import Image, ImageDraw
 
-from . import fixedpoint as fx
+from . import widths as fx
 from .config import HarrisConfig
 from .model import refined_positions
 from .reference import TOLERANCE

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from harris_fpga import HarrisConfig
-from harris_fpga import fixedpoint as fx
+from harris_fpga import widths as fx
 from harris_fpga.model import (STAGES, budget_threshold, corner_records, corners_from_stages,
                                harris_sequence, harris_stages, primed_threshold,
                                refined_positions, select, subpixel_offsets)

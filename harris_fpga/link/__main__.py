@@ -34,7 +34,6 @@ from ..model import harris_sequence, primed_threshold
 from ..outputs import OutputDir, config_dict, corners_csv, overlay_image
 from .protocol import MAX_BUDGET, MAX_THRESHOLD, encode_frame, pixel_crc
 from .serial_host import LinkTimeout, SerialLink
-from .simlink import SIM_BAUD, SIM_CLK_FREQ, SimulatedLink
 
 #: Files written into the output directory.
 OUTPUT_FILES = ("corners.csv", "overlay.png", "report.json")
@@ -42,8 +41,6 @@ OUTPUT_FILES = ("corners.csv", "overlay.png", "report.json")
 #: Amaranth's simulator on the whole board top (UART, parser, detector, serializer), in clock
 #: cycles per second as measured on a quiet 2-core machine, for the estimate printed up front.
 SIM_CYCLES_PER_S = 3000
-#: Clock cycles per byte on the simulated line: 10 bits of 8N1 at two cycles per bit.
-_CYCLES_PER_BYTE = 10 * SIM_CLK_FREQ // SIM_BAUD
 
 
 class _Parser(argparse.ArgumentParser):
@@ -107,6 +104,8 @@ def _encode(gray, config):
 
 
 def _run_sim(args, gray):
+    from .simlink import SIM_BAUD, SIM_CLK_FREQ, SimulatedLink   # Amaranth only for --sim
+    cycles_per_byte = 10 * SIM_CLK_FREQ // SIM_BAUD              # 8N1 at two cycles per bit
     _height, width = gray.shape
     design = HarrisConfig(max_width=args.max_width or width, gaussian=args.gaussian,
                           cell=args.cell or None, per_cell=args.per_cell,
@@ -117,7 +116,7 @@ def _run_sim(args, gray):
     link = SimulatedLink(design)
     frame_bytes = [_encode(gray, c) for c in configs]
     total = sum(map(len, frame_bytes))
-    estimate = total * _CYCLES_PER_BYTE / SIM_CYCLES_PER_S
+    estimate = total * cycles_per_byte / SIM_CYCLES_PER_S
     print(f"simulating the board bit by bit: about {_duration(estimate)} for {total:,} bytes "
           f"(a 100×100 frame takes about a minute)", file=sys.stderr, flush=True)
     progress = _progress(total)

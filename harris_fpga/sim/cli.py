@@ -22,9 +22,7 @@ import threading
 import time
 import warnings
 
-from amaranth.hdl import UnusedElaboratable
-
-from .. import fixedpoint as fx
+from .. import widths as fx
 from ..config import FRONT_END, MAX_PER_CELL, HarrisConfig
 from ..dashboard import VIEWERS, Dashboard, display_available, display_scales
 from ..image import ImageError, default_image_path, load_gray
@@ -514,9 +512,11 @@ def _simulate(gray, config, args, backend, progress):
 
 def _quiet_unbuilt_designs():
     """A run cut short leaves a design that was never elaborated; its warning at exit would
-    follow the command's one line.
+    follow the command's one line. Without Amaranth imported there is no design to warn about.
     """
-    warnings.simplefilter("ignore", UnusedElaboratable)
+    hdl = sys.modules.get("amaranth.hdl")
+    if hdl is not None:
+        warnings.simplefilter("ignore", hdl.UnusedElaboratable)
 
 
 def main(argv=None):
