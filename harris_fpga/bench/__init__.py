@@ -15,6 +15,19 @@ how each is measured; ``docs/performance.md`` is the last full run's ``bench.md`
   budget's settling on moving scenes (:mod:`.quality`).
 """
 
-from .run import SCHEMA_VERSION, plan, run_bench
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from .run import SCHEMA_VERSION, plan, run_bench
 
 __all__ = ["SCHEMA_VERSION", "plan", "run_bench"]
+
+
+def __getattr__(name):
+    # Loaded on first use rather than with the package, so that ``python -m
+    # harris_fpga.bench.phone`` runs a module the package has not imported already (which
+    # runpy warns about, since the module would then exist twice).
+    if name in __all__:
+        from . import run
+        return getattr(run, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
