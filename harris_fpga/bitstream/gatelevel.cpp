@@ -15,6 +15,7 @@
 
 #include "Vnetlist.h"
 #include "verilated.h"
+#include "stream_drive.h"
 
 #include <cerrno>
 #include <cstdint>
@@ -24,28 +25,6 @@
 #include <vector>
 
 namespace {
-
-uint64_t parse(const char* text, const char* name) {
-    char* end = nullptr;
-    errno = 0;
-    const unsigned long long value = std::strtoull(text, &end, 10);
-    if (errno != 0 || end == text || *end != '\0') {
-        std::fprintf(stderr, "%s must be a non-negative integer, not '%s'\n", name, text);
-        std::exit(2);
-    }
-    return value;
-}
-
-// splitmix64, as in the RTL harness.
-struct Rng {
-    uint64_t state;
-    uint32_t next() {
-        uint64_t z = (state += 0x9E3779B97F4A7C15ull);
-        z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
-        z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
-        return static_cast<uint32_t>((z ^ (z >> 31)) >> 32);
-    }
-};
 
 template <typename T>
 uint64_t field(const T& words, unsigned offset, unsigned width) {
@@ -64,11 +43,11 @@ int main(int argc, char** argv) {
         std::fprintf(stderr, "usage: %s FRAME WIDTH HEIGHT THRESHOLD STALL SEED\n", argv[0]);
         return 2;
     }
-    const uint64_t width = parse(argv[2], "WIDTH");
-    const uint64_t height = parse(argv[3], "HEIGHT");
-    const uint64_t threshold = parse(argv[4], "THRESHOLD");
-    const uint64_t stall = parse(argv[5], "STALL");
-    Rng rng{parse(argv[6], "SEED")};
+    const uint64_t width = drive::parse(argv[2], "WIDTH");
+    const uint64_t height = drive::parse(argv[3], "HEIGHT");
+    const uint64_t threshold = drive::parse(argv[4], "THRESHOLD");
+    const uint64_t stall = drive::parse(argv[5], "STALL");
+    drive::Stalls stalls(stall, drive::parse(argv[6], "SEED"));
     const uint64_t pixels = width * height;
     std::vector<uint8_t> frame(pixels);
     FILE* in = std::fopen(argv[1], "rb");
@@ -94,22 +73,12 @@ int main(int argc, char** argv) {
     for (int i = 0; i < 4; ++i) tick();
     top->rst = 0;
 
-    auto stalls = [&] { return rng.next() < stall; };
     // The longest silence of a healthy design is its drain after the frame, a few lines.
     const uint64_t idle_limit = 64 * (width + 64);
     uint64_t cycle = 0, idle = 0, next = 0;
     bool offered = false, closed = false;
     while (!closed) {
-        if (!offered && next < pixels) {
-            offered = !stalls();
-            if (offered) {
-                const uint64_t x = next % width;
-                top->i_payload = frame[next]
-                    | static_cast<uint32_t>(x == width - 1) << PIXEL_EOL_BIT
-                    | static_cast<uint32_t>(next == pixels - 1) << PIXEL_EOF_BIT;
-            }
-        }
-        top->i_valid = offered;
+        drive::offer_pixel(*top, offered, next, frame, width, stalls);
         top->corners_ready = !stalls();
         top->clk = 0;
         top->eval();

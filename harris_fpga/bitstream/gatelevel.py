@@ -28,7 +28,7 @@ from amaranth.lib import wiring
 from amaranth.lib.wiring import In, Out
 
 from ..gateware.layouts import Corner, Pixel
-from ..sim.verilator import _verilator
+from ..sim.verilator import _DRIVE, _verilator
 from .ecp5_models import ecp5_models
 from .netlist import read_netlist
 from .toolchain import use_yowasp_where_missing
@@ -188,6 +188,7 @@ class GateLevelNetlist:
         work = Path(tempfile.mkdtemp(prefix="verilator-", dir=self.folder))
         try:
             shutil.copy(_HARNESS, work / "gatelevel.cpp")
+            shutil.copy(_DRIVE, work / _DRIVE.name)
             command = [exe, *_VERILATOR_FLAGS, "-CFLAGS", " ".join(defines),
                        f"-I{include}", "-j", str(min(os.cpu_count() or 1, 4)),
                        "--top-module", "netlist", "--Mdir", "obj", "-o", "gatelevel",

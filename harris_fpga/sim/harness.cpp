@@ -25,6 +25,7 @@
 
 #include "Vdut.h"
 #include "verilated.h"
+#include "stream_drive.h"
 
 #include <algorithm>
 #include <cerrno>
@@ -60,17 +61,6 @@ void copy_words(const T& value, uint32_t* out) {
 
 bool bit(const uint32_t* words, unsigned index) { return (words[index / 32] >> (index % 32)) & 1; }
 
-// splitmix64: tiny, seedable, and the same sequence on every platform and compiler.
-struct Rng {
-    uint64_t state;
-    uint32_t next() {
-        uint64_t z = (state += 0x9E3779B97F4A7C15ull);
-        z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
-        z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
-        return static_cast<uint32_t>((z ^ (z >> 31)) >> 32);
-    }
-};
-
 class Log {
   public:
     // A record is {uint64 cycle, uint32 tag, uint32 words[]}, staged whole for one fwrite.
@@ -104,17 +94,6 @@ class Log {
     std::vector<uint32_t> record_;
 };
 
-uint64_t parse(const char* text, const char* name) {
-    char* end = nullptr;
-    errno = 0;
-    const unsigned long long value = std::strtoull(text, &end, 10);
-    if (errno != 0 || end == text || *end != '\0') {
-        std::fprintf(stderr, "%s must be a non-negative integer, not '%s'\n", name, text);
-        std::exit(2);
-    }
-    return value;
-}
-
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -124,14 +103,14 @@ int main(int argc, char** argv) {
                      " < FRAME\n", argv[0]);
         return 2;
     }
-    const uint64_t width = parse(argv[1], "WIDTH");
-    const uint64_t height = parse(argv[2], "HEIGHT");
-    const uint64_t threshold = parse(argv[3], "THRESHOLD");
-    const uint64_t budget = parse(argv[4], "BUDGET");
-    const uint64_t all_maxima = parse(argv[5], "ALL_MAXIMA");
-    const uint64_t stall = parse(argv[6], "STALL");
-    Rng rng{parse(argv[7], "SEED")};
-    const uint64_t idle_limit = parse(argv[8], "IDLE_LIMIT");
+    const uint64_t width = drive::parse(argv[1], "WIDTH");
+    const uint64_t height = drive::parse(argv[2], "HEIGHT");
+    const uint64_t threshold = drive::parse(argv[3], "THRESHOLD");
+    const uint64_t budget = drive::parse(argv[4], "BUDGET");
+    const uint64_t all_maxima = drive::parse(argv[5], "ALL_MAXIMA");
+    const uint64_t stall = drive::parse(argv[6], "STALL");
+    drive::Stalls stalls(stall, drive::parse(argv[7], "SEED"));
+    const uint64_t idle_limit = drive::parse(argv[8], "IDLE_LIMIT");
     const uint64_t pixels = width * height;
     if (pixels == 0) {
         std::fprintf(stderr, "the frame must have at least one pixel\n");
@@ -165,21 +144,11 @@ int main(int argc, char** argv) {
     top->clk = 0;
     top->eval();
 
-    auto stalls = [&] { return rng.next() < stall; };
     uint64_t cycle = 0, idle = 0, taps = 0, next = 0;
     bool offered = false, started = false, closed = false;
     while (taps < pixels || !closed) {
         // A new pixel may be offered only once the previous offer has been taken.
-        if (!offered && next < pixels) {
-            offered = !stalls();
-            if (offered) {
-                const uint64_t x = next % width;
-                top->i_payload = frame[next]
-                    | static_cast<uint32_t>(x == width - 1) << PIXEL_EOL_BIT
-                    | static_cast<uint32_t>(next == pixels - 1) << PIXEL_EOF_BIT;
-            }
-        }
-        top->i_valid = offered;
+        drive::offer_pixel(*top, offered, next, frame, width, stalls);
         top->pixels_ready = !stalls();
         top->corners_ready = !stalls();
         top->clk = 0;

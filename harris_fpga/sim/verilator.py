@@ -52,6 +52,8 @@ __all__ = ["run_verilator", "compile_model", "model_is_cached", "default_cache_d
 _log = logging.getLogger(__name__)
 
 _HARNESS = Path(__file__).with_name("harness.cpp")
+#: The input side of both C++ harnesses, this one and the gate-level one, which include it.
+_DRIVE = Path(__file__).with_name("stream_drive.h")
 _MAGIC, _VERSION = 0x52524148, 1
 _START, _TAP, _CORNER, _END = range(4)
 #: Cycles with no transfer at all after which the harness declares the design stuck. The
@@ -241,7 +243,8 @@ def _sources_digest():
     digest = hashlib.sha256()
     for part in _toolchain_versions():
         digest.update(part.encode() + b"\0")
-    for file in sorted(_design_sources()) + [Path(__file__).resolve(), _HARNESS.resolve()]:
+    for file in sorted(_design_sources()) + [Path(__file__).resolve(), _HARNESS.resolve(),
+                                              _DRIVE.resolve()]:
         digest.update(str(file.relative_to(_PACKAGE)).encode() + b"\0")
         digest.update(file.read_bytes() + b"\0")
     return digest.hexdigest()
@@ -369,6 +372,7 @@ def _build(config, exe, env, flags, models, final):
             (work / "bench.v").write_text(_design_verilog(config))
             done("export")
             shutil.copy(_HARNESS, work / "harness.cpp")
+            shutil.copy(_DRIVE, work / _DRIVE.name)
             _tool([exe, *flags, "--top-module", "bench", "--Mdir", "obj", "-o", "harness",
                    "bench.v", "harness.cpp"], work, env, "Verilator")
             done("verilate")
