@@ -37,6 +37,31 @@ def _either(name, values):
     return "(" + " || ".join(f"{name} == {v}" for v in values) + ")"
 
 
+def _lane_function(name, data, condition, assign):
+    """A DP16KD helper that loops over the bits k of a port of width w at address ad."""
+    return f"""
+    function [17:0] {name}(input integer w, input [13:0] ad{data});
+        integer k;
+        begin
+            {name} = 18'd0;
+            for (k = 0; k < 18; k = k + 1)
+                if ({condition})
+                    {assign};
+        end
+    endfunction
+"""
+
+
+#: The mask of the bits a write changes, a port's data spread to them, and a read gathered back.
+_LANE_FUNCTIONS = "".join([
+    _lane_function("lanes", "", "k < w && (w != 18 || ad[k >= 9])",
+                   "lanes[position(w, ad, k)] = 1'b1"),
+    _lane_function("spread", ", input [17:0] di", "k < w", "spread[position(w, ad, k)] = di[k]"),
+    _lane_function("gather", ", input [17:0] word", "k < w",
+                   "gather[k] = word[position(w, ad, k)]"),
+])
+
+
 def _dp16kd():
     ports = []
     for p in "AB":
@@ -131,37 +156,7 @@ module DP16KD ({", ".join(x.split(" ", 1)[1] for x in ports)});
             end
         end
     endfunction
-
-    function [17:0] lanes(input integer w, input [13:0] ad);
-        integer k;
-        begin
-            lanes = 18'd0;
-            for (k = 0; k < 18; k = k + 1)
-                if (k < w && (w != 18 || ad[k >= 9]))
-                    lanes[position(w, ad, k)] = 1'b1;
-        end
-    endfunction
-
-    function [17:0] spread(input integer w, input [13:0] ad, input [17:0] di);
-        integer k;
-        begin
-            spread = 18'd0;
-            for (k = 0; k < 18; k = k + 1)
-                if (k < w)
-                    spread[position(w, ad, k)] = di[k];
-        end
-    endfunction
-
-    function [17:0] gather(input integer w, input [13:0] ad, input [17:0] word);
-        integer k;
-        begin
-            gather = 18'd0;
-            for (k = 0; k < 18; k = k + 1)
-                if (k < w)
-                    gather[k] = word[position(w, ad, k)];
-        end
-    endfunction
-{"".join(body)}
+{_LANE_FUNCTIONS}{"".join(body)}
 endmodule
 """
 
