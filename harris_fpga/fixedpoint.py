@@ -14,16 +14,10 @@ __all__ = ["GRAY", "GRAD", "SQUARE", "CROSS", "G_DIAG", "G_CROSS", "DET", "TRACE
            "DIFF", "OFFSET", "HIST_COUNT", "BUDGET"]
 __all__ += _w.__all__
 
-GRAY = unsigned(_w.GRAY_BITS)
-GRAD = signed(_w.GRAD_BITS)
-SQUARE = unsigned(_w.SQUARE_BITS)
-CROSS = signed(_w.CROSS_BITS)
-G_DIAG = unsigned(_w.G_DIAG_BITS)
-G_CROSS = signed(_w.G_CROSS_BITS)
-DET = signed(_w.DET_BITS)
-TRACE = unsigned(_w.TRACE_BITS)
-SCORE = signed(_w.SCORE_BITS)
-DIFF = unsigned(_w.DIFF_BITS)
-OFFSET = signed(_w.OFFSET_BITS)
-HIST_COUNT = unsigned(_w.HIST_COUNT_BITS)
-BUDGET = unsigned(_w.BUDGET_BITS)
+# By stage, as in the table of harris_fpga.widths.
+GRAY, GRAD = unsigned(_w.GRAY_BITS), signed(_w.GRAD_BITS)                   # pixel, Sobel
+SQUARE, CROSS = unsigned(_w.SQUARE_BITS), signed(_w.CROSS_BITS)             # square
+G_DIAG, G_CROSS = unsigned(_w.G_DIAG_BITS), signed(_w.G_CROSS_BITS)         # Gaussian
+DET, TRACE, SCORE = signed(_w.DET_BITS), unsigned(_w.TRACE_BITS), signed(_w.SCORE_BITS)
+DIFF, OFFSET = unsigned(_w.DIFF_BITS), signed(_w.OFFSET_BITS)               # sub-pixel fit
+HIST_COUNT, BUDGET = unsigned(_w.HIST_COUNT_BITS), unsigned(_w.BUDGET_BITS)  # budget unit
