@@ -57,15 +57,29 @@ class UARTByte(data.Struct):
     overrun: 1
 
 
-class UARTReceiver(wiring.Component):
-    """8N1 receiver sampling each bit in its middle.
+class _UARTSide(wiring.Component):
+    """What both sides share: a bit time of :attr:`divisor` clock cycles.
 
     Parameters
     ----------
     clk_freq : int or float
         Frequency of the ``sync`` domain, in Hz.
     baud : int or float
-        Bit rate, in bit/s.
+        Bit rate, in bit/s (checked by :func:`uart_divisor`).
+    """
+
+    def __init__(self, signature, *, clk_freq, baud):
+        self._divisor = uart_divisor(clk_freq, baud)
+        super().__init__(signature)
+
+    @property
+    def divisor(self):
+        """Clock cycles per bit."""
+        return self._divisor
+
+
+class UARTReceiver(_UARTSide):
+    """8N1 receiver sampling each bit in its middle, at ``clk_freq`` Hz and ``baud`` bit/s.
 
     Attributes
     ----------
@@ -77,16 +91,10 @@ class UARTReceiver(wiring.Component):
     """
 
     def __init__(self, *, clk_freq, baud):
-        self._divisor = uart_divisor(clk_freq, baud)
         super().__init__({
             "rx": In(1, init=1),
             "o": Out(stream.Signature(UARTByte)),
-        })
-
-    @property
-    def divisor(self):
-        """Clock cycles per bit."""
-        return self._divisor
+        }, clk_freq=clk_freq, baud=baud)
 
     def elaborate(self, platform):
         m = Module()
@@ -151,15 +159,8 @@ class UARTReceiver(wiring.Component):
         return m
 
 
-class UARTTransmitter(wiring.Component):
-    """8N1 transmitter.
-
-    Parameters
-    ----------
-    clk_freq : int or float
-        Frequency of the ``sync`` domain, in Hz.
-    baud : int or float
-        Bit rate, in bit/s.
+class UARTTransmitter(_UARTSide):
+    """8N1 transmitter at ``clk_freq`` Hz and ``baud`` bit/s.
 
     Attributes
     ----------
@@ -170,16 +171,10 @@ class UARTTransmitter(wiring.Component):
     """
 
     def __init__(self, *, clk_freq, baud):
-        self._divisor = uart_divisor(clk_freq, baud)
         super().__init__({
             "i": In(stream.Signature(8)),
             "tx": Out(1),
-        })
-
-    @property
-    def divisor(self):
-        """Clock cycles per bit."""
-        return self._divisor
+        }, clk_freq=clk_freq, baud=baud)
 
     def elaborate(self, platform):
         m = Module()
