@@ -177,10 +177,13 @@ async def stream_get(ctx, stream, count, *, rng=None, stall=0.0):
     return received
 
 
-def run_unit(dut, payloads, count, *, stall=0.0, seed=0, setup=None, cycle_limit=None):
+def run_unit(dut, payloads, count, *, stall=0.0, seed=0, setup=None, cycle_limit=None,
+             send=None):
     """Drive ``dut.i`` with ``payloads`` and collect ``count`` payloads of ``dut.o``, with every
     stream port of ``dut`` monitored.
 
+    ``send``, an async ``send(ctx, rng)``, replaces the sending of ``payloads`` for a unit
+    with more inputs than ``i``; it draws its stalls from ``rng``, the input side's generator.
     Returns the received payloads (as ``data.Const`` views for struct layouts).
     """
     rng_in, rng_out = random.Random(seed), random.Random(seed + 1)
@@ -189,7 +192,10 @@ def run_unit(dut, payloads, count, *, stall=0.0, seed=0, setup=None, cycle_limit
     async def producer(ctx):
         if setup is not None:
             setup(ctx)
-        await stream_put(ctx, dut.i, payloads, rng=rng_in, stall=stall)
+        if send is not None:
+            await send(ctx, rng_in)
+        else:
+            await stream_put(ctx, dut.i, payloads, rng=rng_in, stall=stall)
 
     async def consumer(ctx):
         result.extend(await stream_get(ctx, dut.o, count, rng=rng_out, stall=stall))

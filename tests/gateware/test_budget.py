@@ -1,12 +1,9 @@
-import random
-
 import numpy as np
 import pytest
-from amaranth.sim import Simulator
 
 from harris_fpga import fixedpoint as fx, model
 from harris_fpga.gateware.budget import CornerBudget
-from tests.streams import monitored, stream_get, stream_put
+from tests.streams import run_unit, stream_get, stream_put
 
 
 def run(frames, stall=0.0, seed=0):
@@ -14,28 +11,20 @@ def run(frames, stall=0.0, seed=0):
     thresholds answered and the records passed on.
     """
     dut = CornerBudget()
-    rng_in, rng_out = random.Random(seed), random.Random(seed + 1)
-    answers, passed = [], []
+    answers = []
     total = sum(len(scores) + 1 for _, _, scores in frames)
 
-    async def producer(ctx):
+    async def send(ctx, rng):
         for target, threshold, scores in frames:
             await stream_put(ctx, dut.request, [{"target": target, "threshold": threshold}],
-                             rng=rng_in, stall=stall)
-            answers.append((await stream_get(ctx, dut.next, 1, rng=rng_in, stall=stall))[0])
+                             rng=rng, stall=stall)
+            answers.append((await stream_get(ctx, dut.next, 1, rng=rng, stall=stall))[0])
             records = [{"x": k, "y": 1, "score": int(s), "corner": 1, "eof": 0}
                        for k, s in enumerate(scores)]
             records.append({"x": 9, "y": 9, "score": 0, "corner": 0, "eof": 1})
-            await stream_put(ctx, dut.i, records, rng=rng_in, stall=stall)
+            await stream_put(ctx, dut.i, records, rng=rng, stall=stall)
 
-    async def consumer(ctx):
-        passed.extend(await stream_get(ctx, dut.o, total, rng=rng_out, stall=stall))
-
-    sim = Simulator(monitored(dut))
-    sim.add_clock(1e-8)
-    sim.add_testbench(producer, background=True)
-    sim.add_testbench(consumer)
-    sim.run()
+    passed = run_unit(dut, None, total, stall=stall, seed=seed, send=send)
     return answers, passed
 
 
