@@ -24,16 +24,25 @@ class _Core(Harness):
         m.d.comb += dut.threshold.eq(self.free(dut.threshold.shape(), "threshold"))
         return FrameSource(self, dut.i, sizes=self.sizes, always_valid=live).build(m)
 
-    def last_pixels(self, m, src):
-        """A cycle count, and the cycle and frame index of the latest frame's last pixel in."""
+    def live(self, m, *, ready):
+        """Pixels offered on every cycle and the corner stream's ``ready`` held at ``ready``.
+
+        Returns the source, the corner stream, the latency to its records, a cycle count, the
+        cycle and frame index of the latest frame's last pixel in, and ``ended``, set once a
+        frame's last pixel is in (a harness may clear it).
+        """
+        src = self.source(m, live=True)
+        out = self.dut.corners
+        m.d.comb += out.ready.eq(ready)
         cycle = Signal(10)
         m.d.sync += cycle.eq(cycle + 1)
         last_in = Signal.like(cycle)
         last_frame = Signal.like(src.frame)
-        eof_in = src.taken & self.dut.i.payload.eof
-        with m.If(eof_in):
-            m.d.sync += [last_in.eq(cycle), last_frame.eq(src.frame)]
-        return cycle, last_in, last_frame, eof_in
+        ended = Signal()
+        with m.If(src.taken & self.dut.i.payload.eof):
+            m.d.sync += [last_in.eq(cycle), last_frame.eq(src.frame), ended.eq(1)]
+        latency = self.dut.latency + CornerStream.LATENCY
+        return src, out, latency, cycle, last_in, last_frame, ended
 
 
 class CoreRules(_Core):
@@ -81,15 +90,9 @@ class CoreLatency(_Core):
     """
 
     def build(self, m):
-        src = self.source(m, live=True)
-        out = self.dut.corners
-        m.d.comb += out.ready.eq(1)
-        latency = self.dut.latency + CornerStream.LATENCY
-        cycle, _, last_frame, eof_in = self.last_pixels(m, src)
-        waiting = Signal()                    # a frame's last pixel went in, its record not out
+        # waiting: a frame's last pixel went in, its record is not out yet.
+        src, out, latency, cycle, _, last_frame, waiting = self.live(m, ready=1)
         m.d.comb += src.hold_start.eq(waiting)
-        with m.If(eof_in):
-            m.d.sync += waiting.eq(1)
         # A corner at the frame's last pixel takes the closing record's cycle, which follows.
         corner_last = Signal()
         # The frame gate holds a frame's first pixel a cycle, which the input's skid buffer
@@ -140,13 +143,6 @@ class CoreOffers(_Core):
     """
 
     def build(self, m):
-        src = self.source(m, live=True)
-        out = self.dut.corners
-        m.d.comb += out.ready.eq(0)
-        latency = self.dut.latency + CornerStream.LATENCY
-        cycle, last_in, last_frame, eof_in = self.last_pixels(m, src)
-        seen = Signal()
-        with m.If(eof_in):
-            m.d.sync += seen.eq(1)
+        src, out, latency, cycle, last_in, last_frame, seen = self.live(m, ready=0)
         with m.If(seen & (last_frame == 0) & (cycle == last_in + latency.at(src.sizes[0][0]))):
             m.d.comb += Assert(out.valid, "no record offered while ready is low")
