@@ -5,6 +5,7 @@ from amaranth.lib import crc, data, stream, wiring
 from amaranth.lib.wiring import In, Out
 
 from ..gateware.layouts import COORD, Pixel
+from ..gateware.stream import datapath
 from ..gateware.threshold import THRESHOLD
 from ..wire import (END, FLAG_ALL_MAXIMA, HEADER, MAX_THRESHOLD, STATUS_FRAMING, STATUS_OVERRUN,
                     STATUS_TIMEOUT, SYNC)
@@ -39,6 +40,10 @@ _HEADER_LAYOUT = data.StructLayout({name: 8 * HEADER.field_size(name)
                                     for name in HEADER.names if name != "sync"})
 _HEADER_BYTES = HEADER.size - len(SYNC)
 _CRC_BYTES = HEADER.offset("crc") - len(SYNC)      # the bytes the header CRC covers
+
+#: The parser's states, one flip-flop each.
+_STATES = ("hunt", "header", "replay", "check", "verdict", "wait", "pixels", "pad", "summary",
+           "drain")
 
 
 class FrameParser(wiring.Component):
@@ -92,6 +97,7 @@ class FrameParser(wiring.Component):
             "summary": Out(stream.Signature(FrameSummary)),
             "hunting": Out(1),
         })
+        datapath(self.o)
 
     @property
     def max_width(self):
@@ -116,8 +122,20 @@ class FrameParser(wiring.Component):
         # The header register is the frame's width, height and threshold for as long as the
         # frame lasts: hunting only resumes once the serializer has taken the start record,
         # whose payload is read from it.
+        #
+        # Timing. Everything the handshakes and enables are decided from is a flip-flop: the
+        # state is one-hot, the pixel output is a register (`o.valid` and its payload), the
+        # CRC takes its input from registers a clock after the byte, and every comparison of
+        # a counter with a constant or a header field is made a clock ahead (the idle timeout,
+        # end of line, end of frame) or in a state of its own (the header's checks).
         m = Module()
         m.submodules.crc = crc16 = CRC16.create()
+
+        state = Signal(len(_STATES), init=1)
+        at = {name: state[n] for n, name in enumerate(_STATES)}
+
+        def goto(name):
+            m.d.sync += state.eq(1 << _STATES.index(name))
 
         matched = Signal(range(len(SYNC)))
         header = Signal(8 * _HEADER_BYTES)
@@ -125,23 +143,30 @@ class FrameParser(wiring.Component):
         fields = data.View(_HEADER_LAYOUT, header)
 
         # Where the next pixel lies, as the columns and lines left in the frame after it and
-        # flags for "last of its line" and "in the last line", all registers: comparing
-        # counters with the header when a pixel is taken put a 16-bit adder and comparator in
-        # front of the detector's input and the state machine, the design's longest path.
+        # flags for "last of its line", "in the last line" and "last of the frame", all
+        # registers, with the header's width and height less one for the reloads.
         cols_left = Signal(COORD)
         rows_left = Signal(COORD)
         at_eol = Signal()
         last_row = Signal()
+        at_eof = Signal()
+        width_less1 = Signal(COORD)
+        width_is1 = Signal()
         status = Signal(_STATUS)
         idle = Signal(range(self._idle_cycles + 1))
         idle_done = Signal()                    # idle == idle_cycles, a clock ahead
         first = Signal()
-        header_ok = Signal()
+        checks = Signal(4)                      # the header's checks, each registered
+
+        crc_start = Signal()
+        crc_valid = Signal()
+        crc_data = Signal(8, reset_less=True)
+        m.d.comb += [crc16.start.eq(crc_start), crc16.valid.eq(crc_valid),
+                     crc16.data.eq(crc_data)]
+        m.d.sync += [crc_start.eq(0), crc_valid.eq(0)]
 
         byte = self.i.payload
         m.d.comb += [
-            self.o.payload.eol.eq(at_eol),
-            self.o.payload.eof.eq(at_eol & last_row),
             self.threshold.eq(fields.threshold),
             self.budget.eq(fields.budget),
             self.all_maxima.eq((fields.flags & FLAG_ALL_MAXIMA) != 0),
@@ -149,14 +174,46 @@ class FrameParser(wiring.Component):
             self.start.payload.height.eq(fields.height),
         ]
 
+        # The idle timer: cleared or advanced as each state says.
+        idle_clear = Signal()
+        idle_step = Signal()
+        with m.If(idle_clear):
+            m.d.sync += [idle.eq(0), idle_done.eq(0)]
+        with m.Elif(idle_step):
+            m.d.sync += [idle.eq(idle + 1), idle_done.eq(idle == self._idle_cycles - 1)]
+
+        # The pixel output register: loaded with the next pixel (a received byte while the
+        # frame's pixels come, a zero while it is padded) whenever it has room.
         pixel_taken = self.o.valid & self.o.ready
+        room = ~self.o.valid | self.o.ready
+        load = Signal()
+        value = Signal(8)
+        m.d.comb += [self.i.ready.eq(at["pixels"] & room),
+                     load.eq((self.i.valid & at["pixels"] | at["pad"]) & room),
+                     value.eq(Mux(at["pad"], 0, byte.data))]
         with m.If(pixel_taken):
-            m.d.sync += [cols_left.eq(cols_left - 1), at_eol.eq(cols_left == 1), first.eq(0)]
-            with m.If(at_eol):
-                m.d.sync += [cols_left.eq(fields.width - 1), at_eol.eq(fields.width == 1),
-                             rows_left.eq(rows_left - 1), last_row.eq(rows_left == 1)]
+            m.d.sync += [self.o.valid.eq(0), first.eq(0)]
             with m.If(first):
                 m.d.sync += self.start.valid.eq(1)
+        with m.If(load):
+            m.d.sync += [
+                self.o.valid.eq(1),
+                self.o.payload.data.eq(value), self.o.payload.eol.eq(at_eol),
+                self.o.payload.eof.eq(at_eof),
+                crc_valid.eq(1),
+                cols_left.eq(cols_left - 1), at_eol.eq(cols_left == 1),
+                at_eof.eq((cols_left == 1) & last_row),
+            ]
+            with m.If(at_eol):
+                m.d.sync += [cols_left.eq(width_less1), at_eol.eq(width_is1),
+                             at_eof.eq(width_is1 & (rows_left == 1)),
+                             rows_left.eq(rows_left - 1), last_row.eq(rows_left == 1)]
+            with m.If(at["pixels"]):
+                m.d.sync += status.eq(status
+                                      | Mux(byte.overrun, STATUS_OVERRUN, 0)
+                                      | Mux(byte.framing_error, STATUS_FRAMING, 0))
+            with m.If(at_eof):
+                goto("summary")
         with m.If(self.start.valid & self.start.ready):
             m.d.sync += self.start.valid.eq(0)
         with m.If(self.summary.valid & self.summary.ready):
@@ -164,11 +221,11 @@ class FrameParser(wiring.Component):
 
         # The byte the sync and header logic see: the received one, or, while a header that
         # failed its check is replayed, the oldest byte of the header register.
-        replaying = Signal()
         replayed = Signal(range(_HEADER_BYTES))
         found = Signal()                         # a sync word was found in the replay
         feed = Signal(8)
-        m.d.comb += [feed.eq(Mux(replaying, header[:8], byte.data)), crc16.data.eq(feed)]
+        m.d.comb += feed.eq(Mux(at["replay"], header[:8], byte.data))
+        m.d.sync += crc_data.eq(Mux(at["pixels"] | at["pad"], value, feed))
 
         def hunt(m, valid):
             """Match ``feed`` against the sync word; True once the whole word has been seen."""
@@ -179,135 +236,115 @@ class FrameParser(wiring.Component):
                         with m.Case(n):
                             with m.If(feed == expected):
                                 if n == len(SYNC) - 1:
-                                    m.d.sync += [matched.eq(0), count.eq(0)]
-                                    m.d.comb += [crc16.start.eq(1), complete.eq(1)]
+                                    m.d.sync += [matched.eq(0), count.eq(0), crc_start.eq(1)]
+                                    m.d.comb += complete.eq(1)
                                 else:
                                     m.d.sync += matched.eq(n + 1)
                             with m.Else():
                                 m.d.sync += matched.eq(feed == SYNC[0])
             return complete
 
-        with m.FSM():
-            # A sync word or header that stops coming is given up after `idle_cycles`, as a
-            # frame's pixels are: a partial header costs only itself once the line goes idle.
-            with m.State("Hunt"):
-                # The sync word has no prefix that is also its suffix, so on a mismatch the
-                # only partial match left is its first byte.
-                m.d.comb += [self.i.ready.eq(1), self.hunting.eq(~matched.any())]
-                with m.If(hunt(m, self.i.valid)):
-                    m.next = "Header"
-                with m.If(self.i.valid | ~matched.any()):
-                    m.d.sync += idle.eq(0)
-                with m.Elif(idle == self._idle_cycles):
-                    m.d.sync += [idle.eq(0), matched.eq(0)]
+        # A sync word or header that stops coming is given up after `idle_cycles`, as a
+        # frame's pixels are: a partial header costs only itself once the line goes idle.
+        with m.If(at["hunt"]):
+            # The sync word has no prefix that is also its suffix, so on a mismatch the only
+            # partial match left is its first byte.
+            m.d.comb += [self.i.ready.eq(1), self.hunting.eq(~matched.any())]
+            with m.If(hunt(m, self.i.valid)):
+                goto("header")
+            with m.If(self.i.valid | ~matched.any()):
+                m.d.comb += idle_clear.eq(1)
+            with m.Elif(idle_done):
+                m.d.comb += idle_clear.eq(1)
+                m.d.sync += matched.eq(0)
+            with m.Else():
+                m.d.comb += idle_step.eq(1)
+
+        with m.If(at["header"]):
+            m.d.comb += self.i.ready.eq(1)
+            with m.If(self.i.valid):
+                m.d.comb += idle_clear.eq(1)
+                m.d.sync += [header.eq(Cat(header[8:], feed)), count.eq(count + 1),
+                             crc_valid.eq(count < _CRC_BYTES)]
+                with m.If(count == _HEADER_BYTES - 1):
+                    goto("check")
+            with m.Elif(idle_done):
+                m.d.comb += idle_clear.eq(1)
+                goto("hunt")
+            with m.Else():
+                m.d.comb += idle_step.eq(1)
+
+        with m.If(at["replay"]):
+            # The bytes of a header that failed its check are hunted through again, so a good
+            # header that began inside them (after a partial one) is not lost. The register
+            # rotates once; the bytes after a sync word found in it end up where the header
+            # state expects its first `count` bytes.
+            m.d.sync += [header.eq(Cat(header[8:], feed)), replayed.eq(replayed + 1)]
+            complete = hunt(m, 1)
+            with m.If(complete):
+                m.d.sync += found.eq(1)
+            with m.Elif(found):
+                m.d.sync += [crc_valid.eq(count < _CRC_BYTES), count.eq(count + 1)]
+            with m.If(replayed == _HEADER_BYTES - 1):
+                m.d.sync += [replayed.eq(0), found.eq(0)]
+                with m.If(found | complete):
+                    goto("header")
                 with m.Else():
-                    m.d.sync += idle.eq(idle + 1)
+                    goto("hunt")
 
-            with m.State("Header"):
-                m.d.comb += [self.i.ready.eq(1),
-                             crc16.valid.eq(self.i.valid & (count < _CRC_BYTES))]
-                with m.If(self.i.valid):
-                    m.d.sync += [header.eq(Cat(header[8:], feed)), count.eq(count + 1),
-                                 idle.eq(0)]
-                    with m.If(count == _HEADER_BYTES - 1):
-                        m.next = "Check"
-                with m.Elif(idle == self._idle_cycles):
-                    m.d.sync += idle.eq(0)
-                    m.next = "Hunt"
-                with m.Else():
-                    m.d.sync += idle.eq(idle + 1)
+        with m.If(at["check"]):
+            # Each check is registered before anything acts on it, and the frame's counters
+            # are loaded here whatever the verdict: they mean nothing outside a frame.
+            m.d.sync += [
+                checks.eq(Cat(crc16.crc == fields.crc,
+                              (fields.width >= 1) & (fields.width <= self._max_width),
+                              fields.height >= 1,
+                              fields.threshold[MAX_THRESHOLD.bit_length():] == 0)),
+                width_less1.eq(fields.width - 1), width_is1.eq(fields.width == 1),
+                cols_left.eq(fields.width - 1), at_eol.eq(fields.width == 1),
+                rows_left.eq(fields.height - 1), last_row.eq(fields.height == 1),
+                at_eof.eq((fields.width == 1) & (fields.height == 1)),
+            ]
+            goto("verdict")
 
-            with m.State("Replay"):
-                # The bytes of a header that failed its check are hunted through again, so a
-                # good header that began inside them (after a partial one) is not lost. The
-                # register rotates once; the bytes after a sync word found in it end up where
-                # the header state expects its first `count` bytes.
-                m.d.comb += replaying.eq(1)
-                m.d.sync += [header.eq(Cat(header[8:], feed)), replayed.eq(replayed + 1)]
-                complete = hunt(m, 1)
-                with m.If(complete):
-                    m.d.sync += found.eq(1)
-                with m.Elif(found):
-                    m.d.comb += crc16.valid.eq(count < _CRC_BYTES)
-                    m.d.sync += count.eq(count + 1)
-                with m.If(replayed == _HEADER_BYTES - 1):
-                    m.d.sync += [replayed.eq(0), found.eq(0)]
-                    with m.If(found | complete):
-                        m.next = "Header"
-                    with m.Else():
-                        m.next = "Hunt"
+        with m.If(at["verdict"]):
+            with m.If(checks.all()):
+                m.d.comb += idle_clear.eq(1)
+                m.d.sync += [status.eq(0), first.eq(1)]
+                goto("wait")
+            with m.Else():
+                m.d.sync += matched.eq(0)
+                goto("replay")
 
-            with m.State("Check"):
-                # The verdict is registered before anything acts on it: the CRC and range
-                # comparisons would otherwise lie in front of the enables of every counter.
-                m.d.sync += header_ok.eq((crc16.crc == fields.crc)
-                                         & (fields.width >= 1)
-                                         & (fields.width <= self._max_width)
-                                         & (fields.height >= 1)
-                                         & (fields.threshold[MAX_THRESHOLD.bit_length():] == 0))
-                m.next = "Verdict"
+        with m.If(at["wait"]):
+            # The previous frame's records must be complete before this frame's start
+            # record, so its summary has to have been taken.
+            with m.If(~self.summary.valid):
+                m.d.sync += crc_start.eq(1)
+                goto("pixels")
 
-            with m.State("Verdict"):
-                with m.If(header_ok):
-                    m.d.sync += [
-                        cols_left.eq(fields.width - 1), at_eol.eq(fields.width == 1),
-                        rows_left.eq(fields.height - 1), last_row.eq(fields.height == 1),
-                        status.eq(0), idle.eq(0), idle_done.eq(0), first.eq(1),
-                    ]
-                    m.next = "Wait"
-                with m.Else():
-                    m.d.sync += matched.eq(0)
-                    m.next = "Replay"
-
-            with m.State("Wait"):
-                # The previous frame's records must be complete before this frame's start
-                # record, so its summary has to have been taken.
-                with m.If(~self.summary.valid):
-                    m.d.comb += crc16.start.eq(1)
-                    m.next = "Pixels"
-
-            with m.State("Pixels"):
-                m.d.comb += [
-                    self.o.valid.eq(self.i.valid),
-                    self.o.payload.data.eq(byte.data),
-                    self.i.ready.eq(self.o.ready),
-                    crc16.valid.eq(pixel_taken),
-                ]
-                with m.If(self.i.valid):
-                    m.d.sync += [idle.eq(0), idle_done.eq(0)]
-                with m.Else():
-                    m.d.sync += [idle.eq(idle + 1), idle_done.eq(idle == self._idle_cycles - 1)]
-                with m.If(pixel_taken):
-                    m.d.sync += status.eq(status
-                                          | Mux(byte.overrun, STATUS_OVERRUN, 0)
-                                          | Mux(byte.framing_error, STATUS_FRAMING, 0))
-                    with m.If(self.o.payload.eof):
-                        m.next = "Summary"
-                with m.Elif(~self.i.valid & idle_done):
-                    # Not while a byte is on offer: the pixel it makes is being offered on, and
-                    # the stream rules hold it there until the detector takes it.
+        with m.If(at["pixels"]):
+            with m.If(self.i.valid):
+                m.d.comb += idle_clear.eq(1)
+            with m.Else():
+                m.d.comb += idle_step.eq(1)
+                with m.If(idle_done):
+                    # Not while a byte is on offer: it is being taken, or held on offer by
+                    # the stream rules until it is.
                     m.d.sync += status.eq(status | STATUS_TIMEOUT)
-                    m.next = "Pad"
+                    goto("pad")
 
-            with m.State("Pad"):
-                m.d.comb += [
-                    self.o.valid.eq(1),
-                    self.o.payload.data.eq(0),
-                    crc16.data.eq(0),
-                    crc16.valid.eq(pixel_taken),
-                ]
-                with m.If(pixel_taken & self.o.payload.eof):
-                    m.next = "Summary"
-
-            with m.State("Summary"):
-                # The CRC register holds the last pixel one cycle after it was taken.
+        with m.If(at["summary"]):
+            # Once the last pixel has been taken; the CRC register then holds it, since the
+            # pixel was loaded at least two clocks ago.
+            with m.If(~self.o.valid):
                 m.d.sync += [self.summary.valid.eq(1),
                              self.summary.payload.status.eq(status),
                              self.summary.payload.pixel_crc.eq(crc16.crc)]
-                m.next = "Drain"
+                goto("drain")
 
-            with m.State("Drain"):
-                with m.If(~self.start.valid):
-                    m.next = "Hunt"
+        with m.If(at["drain"]):
+            with m.If(~self.start.valid):
+                goto("hunt")
 
         return m
