@@ -107,29 +107,19 @@ class RecordSerializer(wiring.Component):
         kind = Signal(range(len(kinds)))
         index = Signal(range(max(len(value) for value in records.values()) // 8))
         last = Signal()                          # the byte on offer is its record's last
-        refill = Signal()                        # the next byte is being fetched
+        fetch = Signal()                         # the next byte is being fetched: step 1
+        refill = Signal()                        # and step 2
         corner_sent = Signal()
         crc_next = Signal()
-
-        def byte_of(kind_now, index_now):
-            """The byte ``index_now`` of the record ``kind_now``."""
-            chosen = Signal(8)
-            with m.Switch(kind_now):
-                for n, name in enumerate(kinds):
-                    with m.Case(n):
-                        value = records[name]
-                        with m.Switch(index_now):
-                            for i in range(len(value) // 8):
-                                with m.Case(i):
-                                    m.d.comb += chosen.eq(value[8 * i:8 * i + 8])
-            return chosen
+        fetched = [Signal(8, name=f"fetched_{name}", reset_less=True) for name in kinds]
 
         # The byte on offer is a register, and so is every flag the handshakes are decided
         # from: the transmitter and the CRC take the byte straight from a flip-flop, and the
         # streams' readies are a gate or two from flip-flops. After each byte the next one is
-        # fetched in a clock of its own (`refill`), from the record multiplexers into the
-        # register: the transmitter takes a byte every ten bit times, so the clock costs
-        # nothing, and the multiplexers' depth stays off every other path.
+        # fetched in two clocks of their own, from each record's byte multiplexer into a
+        # register (`fetch`), then from the one of the record being sent into the byte on
+        # offer (`refill`): the transmitter takes a byte every ten bit times, so the clocks
+        # cost nothing, and the multiplexers' depth stays off every other path.
         sent = self.o.valid & self.o.ready
         is_last = Signal()
         with m.Switch(kind):
@@ -142,13 +132,24 @@ class RecordSerializer(wiring.Component):
             crc16.start.eq(sent & (kind == kinds.index("S")) & (index == 0)),
         ]
 
+        with m.If(fetch):
+            for name, byte in zip(kinds, fetched):
+                value = records[name]
+                with m.Switch(index):
+                    for i in range(len(value) // 8):
+                        with m.Case(i):
+                            m.d.sync += byte.eq(value[8 * i:8 * i + 8])
+            m.d.sync += [fetch.eq(0), refill.eq(1)]
         with m.If(refill):
-            m.d.sync += [self.o.payload.eq(byte_of(kind, index)), last.eq(is_last),
-                         self.o.valid.eq(1), refill.eq(0)]
+            with m.Switch(kind):
+                for n, byte in enumerate(fetched):
+                    with m.Case(n):
+                        m.d.sync += self.o.payload.eq(byte)
+            m.d.sync += [last.eq(is_last), self.o.valid.eq(1), refill.eq(0)]
         with m.If(sent):
             m.d.sync += self.o.valid.eq(0)
             with m.If(~last):
-                m.d.sync += [index.eq(index + 1), refill.eq(1)]
+                m.d.sync += [index.eq(index + 1), fetch.eq(1)]
             with m.Else():
                 m.d.sync += index.eq(0)
                 with m.Switch(kind):
@@ -170,7 +171,7 @@ class RecordSerializer(wiring.Component):
             return [kind.eq(kinds.index(name)), self.o.valid.eq(1), last.eq(0),
                     self.o.payload.eq(records[name][:8])]
 
-        with m.If(~self.o.valid & ~refill):
+        with m.If(~self.o.valid & ~fetch & ~refill):
             with m.If(crc_next):
                 m.d.sync += begin("CRC") + [crc_next.eq(0)]
             with m.Elif(self.start.valid):

@@ -185,20 +185,24 @@ class UARTTransmitter(_UARTSide):
         bits = Signal(range(11))
         timer = Signal(range(d))
 
-        # The next byte is taken as the stop bit ends, so back-to-back bytes leave no gap.
-        m.d.comb += self.i.ready.eq((bits == 0) | ((bits == 1) & (timer == 0)))
-        m.d.comb += self.tx.eq(shreg[0])
+        # The next byte is taken as the stop bit ends, so back-to-back bytes leave no gap:
+        # ``ready`` is ``(bits == 0) | (bits == 1) & (timer == 0)``, kept in a flip-flop set a
+        # clock ahead, since the sender's whole state machine hangs on it.
+        ready = Signal(init=1)
+        m.d.comb += [self.i.ready.eq(ready), self.tx.eq(shreg[0])]
 
         with m.If(self.i.valid & self.i.ready):
             m.d.sync += [
                 shreg.eq(1 << 9 | self.i.payload << 1),
                 bits.eq(10),
                 timer.eq(d - 1),
+                ready.eq(0),
             ]
         with m.Elif(bits != 0):
             with m.If(timer == 0):
-                m.d.sync += [shreg.eq(1 << 9 | shreg >> 1), bits.eq(bits - 1), timer.eq(d - 1)]
+                m.d.sync += [shreg.eq(1 << 9 | shreg >> 1), bits.eq(bits - 1), timer.eq(d - 1),
+                             ready.eq(bits == 1)]
             with m.Else():
-                m.d.sync += timer.eq(timer - 1)
+                m.d.sync += [timer.eq(timer - 1), ready.eq((bits == 1) & (timer == 1))]
 
         return m
