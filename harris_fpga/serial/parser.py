@@ -131,11 +131,17 @@ class FrameParser(wiring.Component):
         m = Module()
         m.submodules.crc = crc16 = CRC16.create()
 
+        # The state, one-hot: each state's flip-flop is set by the moves into it and kept
+        # until a move out of it, so each is a gate or two of the conditions that move.
         state = Signal(len(_STATES), init=1)
         at = {name: state[n] for n, name in enumerate(_STATES)}
+        into = {name: Signal(name=f"into_{name}") for name in _STATES}
+        out_of = {name: Signal(name=f"out_of_{name}") for name in _STATES}
+        m.d.sync += [state[n].eq(into[name] | at[name] & ~out_of[name])
+                     for n, name in enumerate(_STATES)]
 
-        def goto(name):
-            m.d.sync += state.eq(1 << _STATES.index(name))
+        def goto(here, there):
+            m.d.comb += [out_of[name].eq(1) for name in here] + [into[there].eq(1)]
 
         matched = Signal(range(len(SYNC)))
         header = Signal(8 * _HEADER_BYTES)
@@ -213,7 +219,7 @@ class FrameParser(wiring.Component):
                                       | Mux(byte.overrun, STATUS_OVERRUN, 0)
                                       | Mux(byte.framing_error, STATUS_FRAMING, 0))
             with m.If(at_eof):
-                goto("summary")
+                goto(("pixels", "pad"), "summary")
         with m.If(self.start.valid & self.start.ready):
             m.d.sync += self.start.valid.eq(0)
         with m.If(self.summary.valid & self.summary.ready):
@@ -225,6 +231,17 @@ class FrameParser(wiring.Component):
         found = Signal()                         # a sync word was found in the replay
         feed = Signal(8)
         m.d.comb += feed.eq(Mux(at["replay"], header[:8], byte.data))
+        # Whether it is each byte of the sync word: for the oldest header byte, compared as
+        # the header shifts, so that the sync logic is a gate away from flip-flops.
+        head_is = Signal(len(SYNC))
+        feed_is = Signal(len(SYNC))
+        m.d.comb += feed_is.eq(Mux(at["replay"], head_is,
+                                   Cat(byte.data == expected for expected in SYNC)))
+
+        def shift_header():
+            m.d.sync += [header.eq(Cat(header[8:], feed)),
+                         head_is.eq(Cat(header[8:16] == expected for expected in SYNC))]
+
         m.d.sync += crc_data.eq(Mux(at["pixels"] | at["pad"], value, feed))
 
         def hunt(m, valid):
@@ -234,14 +251,14 @@ class FrameParser(wiring.Component):
                 with m.Switch(matched):
                     for n, expected in enumerate(SYNC):
                         with m.Case(n):
-                            with m.If(feed == expected):
+                            with m.If(feed_is[n]):
                                 if n == len(SYNC) - 1:
                                     m.d.sync += [matched.eq(0), count.eq(0), crc_start.eq(1)]
                                     m.d.comb += complete.eq(1)
                                 else:
                                     m.d.sync += matched.eq(n + 1)
                             with m.Else():
-                                m.d.sync += matched.eq(feed == SYNC[0])
+                                m.d.sync += matched.eq(feed_is[0])
             return complete
 
         # A sync word or header that stops coming is given up after `idle_cycles`, as a
@@ -251,7 +268,7 @@ class FrameParser(wiring.Component):
             # partial match left is its first byte.
             m.d.comb += [self.i.ready.eq(1), self.hunting.eq(~matched.any())]
             with m.If(hunt(m, self.i.valid)):
-                goto("header")
+                goto(("hunt",), "header")
             with m.If(self.i.valid | ~matched.any()):
                 m.d.comb += idle_clear.eq(1)
             with m.Elif(idle_done):
@@ -264,13 +281,13 @@ class FrameParser(wiring.Component):
             m.d.comb += self.i.ready.eq(1)
             with m.If(self.i.valid):
                 m.d.comb += idle_clear.eq(1)
-                m.d.sync += [header.eq(Cat(header[8:], feed)), count.eq(count + 1),
-                             crc_valid.eq(count < _CRC_BYTES)]
+                shift_header()
+                m.d.sync += [count.eq(count + 1), crc_valid.eq(count < _CRC_BYTES)]
                 with m.If(count == _HEADER_BYTES - 1):
-                    goto("check")
+                    goto(("header",), "check")
             with m.Elif(idle_done):
                 m.d.comb += idle_clear.eq(1)
-                goto("hunt")
+                goto(("header",), "hunt")
             with m.Else():
                 m.d.comb += idle_step.eq(1)
 
@@ -279,7 +296,8 @@ class FrameParser(wiring.Component):
             # header that began inside them (after a partial one) is not lost. The register
             # rotates once; the bytes after a sync word found in it end up where the header
             # state expects its first `count` bytes.
-            m.d.sync += [header.eq(Cat(header[8:], feed)), replayed.eq(replayed + 1)]
+            shift_header()
+            m.d.sync += replayed.eq(replayed + 1)
             complete = hunt(m, 1)
             with m.If(complete):
                 m.d.sync += found.eq(1)
@@ -288,9 +306,9 @@ class FrameParser(wiring.Component):
             with m.If(replayed == _HEADER_BYTES - 1):
                 m.d.sync += [replayed.eq(0), found.eq(0)]
                 with m.If(found | complete):
-                    goto("header")
+                    goto(("replay",), "header")
                 with m.Else():
-                    goto("hunt")
+                    goto(("replay",), "hunt")
 
         with m.If(at["check"]):
             # Each check is registered before anything acts on it, and the frame's counters
@@ -305,23 +323,23 @@ class FrameParser(wiring.Component):
                 rows_left.eq(fields.height - 1), last_row.eq(fields.height == 1),
                 at_eof.eq((fields.width == 1) & (fields.height == 1)),
             ]
-            goto("verdict")
+            goto(("check",), "verdict")
 
         with m.If(at["verdict"]):
             with m.If(checks.all()):
                 m.d.comb += idle_clear.eq(1)
                 m.d.sync += [status.eq(0), first.eq(1)]
-                goto("wait")
+                goto(("verdict",), "wait")
             with m.Else():
                 m.d.sync += matched.eq(0)
-                goto("replay")
+                goto(("verdict",), "replay")
 
         with m.If(at["wait"]):
             # The previous frame's records must be complete before this frame's start
             # record, so its summary has to have been taken.
             with m.If(~self.summary.valid):
                 m.d.sync += crc_start.eq(1)
-                goto("pixels")
+                goto(("wait",), "pixels")
 
         with m.If(at["pixels"]):
             with m.If(self.i.valid):
@@ -332,7 +350,7 @@ class FrameParser(wiring.Component):
                     # Not while a byte is on offer: it is being taken, or held on offer by
                     # the stream rules until it is.
                     m.d.sync += status.eq(status | STATUS_TIMEOUT)
-                    goto("pad")
+                    goto(("pixels",), "pad")
 
         with m.If(at["summary"]):
             # Once the last pixel has been taken; the CRC register then holds it, since the
@@ -341,10 +359,10 @@ class FrameParser(wiring.Component):
                 m.d.sync += [self.summary.valid.eq(1),
                              self.summary.payload.status.eq(status),
                              self.summary.payload.pixel_crc.eq(crc16.crc)]
-                goto("drain")
+                goto(("summary",), "drain")
 
         with m.If(at["drain"]):
             with m.If(~self.start.valid):
-                goto("hunt")
+                goto(("drain",), "hunt")
 
         return m
