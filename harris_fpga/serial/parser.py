@@ -249,7 +249,7 @@ class FrameParser(wiring.Component):
             complete = Signal()
             with m.If(valid):
                 with m.Switch(matched):
-                    for n, expected in enumerate(SYNC):
+                    for n in range(len(SYNC)):
                         with m.Case(n):
                             with m.If(feed_is[n]):
                                 if n == len(SYNC) - 1:
