@@ -36,6 +36,8 @@
 #include <memory>
 #include <vector>
 
+#include <unistd.h>
+
 namespace {
 
 constexpr uint32_t MAGIC = 0x52524148;  // "HARR"
@@ -63,8 +65,11 @@ bool bit(const uint32_t* words, unsigned index) { return (words[index / 32] >> (
 
 class Log {
   public:
-    // A record is {uint64 cycle, uint32 tag, uint32 words[]}, staged whole for one fwrite.
-    explicit Log(std::size_t record_words) : record_(3 + record_words, 0) {}
+    // A record is {uint64 cycle, uint32 tag, uint32 words[]}, staged whole and copied into a
+    // buffer of our own: stdio's fwrite would lock the stream for every record, a tenth of a
+    // cycle's cost.
+    explicit Log(std::size_t record_words)
+        : record_(3 + record_words, 0), buffer_(1 << 20), used_(0) {}
     void header(uint32_t tap_words, uint32_t corner_words) {
         const uint32_t head[5] = {MAGIC, VERSION, tap_words, corner_words,
                                   static_cast<uint32_t>(record_.size() - 3)};
@@ -80,7 +85,14 @@ class Log {
     }
     // Flushed at each finished row so that the host can show rows as they come out.
     void flush() {
-        if (std::fflush(stdout) != 0) fail("cannot write the output log");
+        const char* data = buffer_.data();
+        while (used_ > 0) {
+            const ssize_t wrote = ::write(STDOUT_FILENO, data, used_);
+            if (wrote < 0 && errno == EINTR) continue;
+            if (wrote <= 0) fail("cannot write the output log");
+            data += wrote;
+            used_ -= static_cast<std::size_t>(wrote);
+        }
     }
 
   private:
@@ -89,9 +101,13 @@ class Log {
         std::exit(1);
     }
     void put(const void* data, std::size_t size) {
-        if (std::fwrite(data, 1, size, stdout) != size) fail("cannot write the output log");
+        if (used_ + size > buffer_.size()) flush();
+        std::memcpy(buffer_.data() + used_, data, size);
+        used_ += size;
     }
     std::vector<uint32_t> record_;
+    std::vector<char> buffer_;
+    std::size_t used_;
 };
 
 }  // namespace
@@ -123,9 +139,6 @@ int main(int argc, char** argv) {
                      static_cast<unsigned long long>(pixels));
         return 2;
     }
-    static char buffer[1 << 20];
-    std::setvbuf(stdout, buffer, _IOFBF, sizeof buffer);
-
     auto context = std::make_unique<VerilatedContext>();
     auto top = std::make_unique<Vdut>(context.get());
     const std::size_t tap_words = words_of(top->pixels_payload);
