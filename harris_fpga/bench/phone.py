@@ -17,6 +17,7 @@ fine texture and the half a million local maxima of a real phone photo, saved as
 import argparse
 import json
 import os
+import resource
 import subprocess
 import sys
 import tempfile
@@ -66,9 +67,10 @@ def _tree_rss(root):
 
 
 def _run_cli(args, env, log):
-    """One run of the command: its wall time, peak tree memory and report."""
+    """One run of the command: its wall time, peak tree memory, CPU seconds and output."""
     command = [sys.executable, "-m", "harris_fpga.sim", *map(str, args)]
     log("phone: " + " ".join(command[1:]))
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     started = time.perf_counter()
     proc = subprocess.Popen(command, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True)
@@ -80,7 +82,10 @@ def _run_cli(args, env, log):
     out, err = proc.communicate()
     if proc.returncode != 0:
         raise RuntimeError(f"the command failed ({proc.returncode}): {err.strip()[-500:]}")
-    return wall, peak, out
+    # The command waits for everything it starts, so its children's time is all of it.
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = sum(getattr(after, f) - getattr(before, f) for f in ("ru_utime", "ru_stime"))
+    return wall, peak, cpu, out
 
 
 def measure_phone(work, log, *, size=PHONE_SIZE):
@@ -90,7 +95,9 @@ def measure_phone(work, log, *, size=PHONE_SIZE):
     -------
     dict
         ``size``, ``load_average`` (1-minute, at the start), and for each of ``first``,
-        ``cached`` and ``logged``: ``wall_s``, ``peak_rss_bytes``, ``backend``, ``bit_exact``,
+        ``cached`` and ``logged``: ``wall_s``, ``peak_rss_bytes``, ``cpu_s`` (user and system
+        seconds of the command and all it started), ``load_average`` (at the run's start),
+        ``backend``, ``bit_exact``,
         ``timings`` (from ``report.json``) and, for the first, ``build_phases`` (the
         compile's export, Verilator, run-time library wait and make, in seconds).
     """
@@ -105,9 +112,11 @@ def measure_phone(work, log, *, size=PHONE_SIZE):
     runs = {"first": [], "cached": [], "logged": ["--save-rrd", work / "logged" / "run.rrd"]}
     for name, extra in runs.items():
         folder = work / name
-        wall, peak, stdout = _run_cli([image, "--out", folder, *extra], env, log)
+        load = os.getloadavg()[0]
+        wall, peak, cpu, stdout = _run_cli([image, "--out", folder, *extra], env, log)
         report = json.loads((folder / "report.json").read_text())
-        out[name] = dict(wall_s=wall, peak_rss_bytes=peak, backend=report["backend"],
+        out[name] = dict(wall_s=wall, peak_rss_bytes=peak, cpu_s=cpu, load_average=load,
+                         backend=report["backend"],
                          bit_exact=report["bit_exact"], timings=report["timings"],
                          choice=next(line for line in stdout.splitlines()
                                      if line.startswith("backend:")))
@@ -121,16 +130,17 @@ def measure_phone(work, log, *, size=PHONE_SIZE):
 def table(figures):
     """The figures as a Markdown table."""
     w, h = figures["size"]
-    rows = ["| Run | Wall (s) | Peak memory (GiB) | Compile (s) | Simulation (s) | of which "
-            "decoding (s) | Dashboard logging (s) | After the run (s) |",
-            "|---|---|---|---|---|---|---|---|"]
+    rows = ["| Run | Load average | Wall (s) | CPU (s) | Peak memory (GiB) | Compile (s) | "
+            "Simulation (s) | of which decoding (s) | Dashboard logging (s) | After the run (s) |",
+            "|---|---|---|---|---|---|---|---|---|---|"]
     for name, what in (("first", "default options, first run (compile included)"),
                        ("cached", "default options, model cached"),
                        ("logged", "--save-rrd (dashboard logged)")):
         run = figures[name]
         t = run["timings"]
         after = t.get("check_wait_s", 0) + t.get("reference_wait_s", 0)
-        rows.append(f"| {what} | {run['wall_s']:.1f} | {run['peak_rss_bytes'] / 2 ** 30:.2f} | "
+        rows.append(f"| {what} | {run['load_average']:.1f} | {run['wall_s']:.1f} | "
+                    f"{run['cpu_s']:.1f} | {run['peak_rss_bytes'] / 2 ** 30:.2f} | "
                     f"{t.get('compile_s', 0):.1f} | {t.get('run_s', 0):.1f} | "
                     f"{t.get('decode_s', 0):.1f} | {t.get('dashboard_s', 0):.1f} | "
                     f"{after:.1f} |")

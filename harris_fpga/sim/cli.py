@@ -260,7 +260,9 @@ def _backend(args, pixels, config):
 
 
 class _Background:
-    """A function run in a forked process (scikit-image's corners, during the simulation).
+    """A function run in a forked process (scikit-image's corners, the golden model's look at
+    the image), at a lower priority than the command's own work: beside a first compile, which
+    the run waits for, they would otherwise take half its cores.
 
     The child ignores Ctrl-C, which the parent handles, and is killed if the run stops.
     """
@@ -294,9 +296,14 @@ class _Background:
         self._receive.close()
 
 
+#: Niceness added to the background processes.
+_BACKGROUND_NICE = 10
+
+
 def _child(send, function, args):
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    os.nice(_BACKGROUND_NICE)
     try:
         send.send((function(*args), None))
     except Exception as e:              # handed to the parent, which reports it
@@ -395,13 +402,18 @@ def _run(args):
     print(f"{path}: {width}×{height}, gaussian {design.gaussian}, max width {design.max_width}",
           flush=True)
     print(choice, flush=True)
-    config = design.at(threshold=primed_threshold(gray, design))
-    print(f"corners: {_mode(config, primed=bool(design.budget))}", flush=True)
 
-    reference_job = _Background(skimage_corners, gray, config, PEAKS)
-    checker = BandChecker(gray, config)
+    # A first Verilator compile needs only the hardware; the golden model's look at the image
+    # (the threshold) and scikit-image's corners (which depend on neither) run beside it.
+    priming = _Background(primed_threshold, gray, design)
+    reference_job = _Background(skimage_corners, gray, design, PEAKS)
+    checker = None
     dashboard = None
     try:
+        compile_s = _compile(design, backend)
+        config = design.at(threshold=priming.result())
+        print(f"corners: {_mode(config, primed=bool(design.budget))}", flush=True)
+        checker = BandChecker(gray, config)
         with out:
             try:
                 if viewer != "none" or args.save_rrd is not None:
@@ -419,6 +431,8 @@ def _run(args):
                                                          dashboard, reference_job, checker,
                                                          timings)
                 timings.update(result.timings)
+                timings["compile_s"] = timings.get("compile_s", 0.0) + compile_s
+                wall_s += compile_s
                 bad = _timed(timings, "check_wait_s", checker.finish, result.corners)
                 reference_corners = _timed(timings, "reference_wait_s", reference_job.result)
                 reference = agreement(strongest(result.corners, PEAKS), reference_corners)
@@ -439,8 +453,10 @@ def _run(args):
                     dashboard.close(keep_recording=False)
                 raise
     finally:
-        checker.stop()
+        if checker is not None:
+            checker.stop()
         reference_job.cancel()
+        priming.cancel()
 
     print(f"{len(result.corners)} corners, {_mode(config, primed=bool(design.budget))}; "
           f"{result.cycles} cycles, {result.cycles_per_pixel:.3f} cycles/pixel; {wall_s:.2f} s "
@@ -501,6 +517,16 @@ def _simulate_with_progress(gray, config, args, backend, dashboard, reference_jo
     finally:
         progress.close()
     return result, wall_s
+
+
+def _compile(design, backend):
+    """Build the Verilator model of ``design`` unless cached; returns the seconds taken."""
+    if backend != "verilator":
+        return 0.0
+    from .verilator import compile_model
+    started = time.perf_counter()
+    compile_model(design, building=_compiling)
+    return time.perf_counter() - started
 
 
 def _simulate(gray, config, args, backend, progress):

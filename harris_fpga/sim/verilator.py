@@ -193,8 +193,8 @@ def _design_rtlil(config):
 #: RTLIL to Verilog, in a process of its own (killed with the build's group if the run is
 #: stopped, its log kept off the command's output): the passes of
 #: :func:`amaranth.back.verilog.convert`, in Yosys's native library. Amaranth's own Yosys is
-#: WebAssembly, which wasmtime compiles on its first use on a machine: half a minute of two
-#: cores, longer than the whole rest of a first compile.
+#: WebAssembly, which wasmtime compiles on its first use on a machine (and again for each
+#: wasmtime cache): more CPU time than the whole rest of a first compile.
 _TO_VERILOG = (
     "import sys\n"
     "from pyosys import libyosys as ys\n"

@@ -19,6 +19,7 @@ def test_measures_three_runs(tmp_path):
     for name in ("first", "cached", "logged"):
         run = figures[name]
         assert run["wall_s"] > 0 and run["peak_rss_bytes"] > 10 ** 7
+        assert 0 < run["cpu_s"] and run["load_average"] >= 0
         assert run["bit_exact"] is True and run["backend"] == "pysim"
         assert run["choice"].startswith("backend: pysim (chosen:")
         assert {"run_s", "decode_s", "dashboard_s", "check_wait_s"} <= set(run["timings"])

@@ -9,10 +9,15 @@ import sys
 
 import numpy as np
 import pytest
+from amaranth.hdl import Module
+from amaranth.lib import wiring
+from amaranth.lib.memory import Memory
+from amaranth.lib.wiring import In, Out
 
 from harris_fpga import HarrisConfig
 from harris_fpga.sim import simulate
-from harris_fpga.sim.verilator import compile_model, model_is_cached, run_verilator
+from harris_fpga.sim.verilator import (_VERILATOR_FLAGS, compile_model, model_is_cached,
+                                      run_verilator)
 from tests.images import assert_bit_exact, crop, photo
 
 #: One design for every test but one: frames of any width up to 640 share its model.
@@ -171,11 +176,40 @@ def test_rejects_bad_arguments(change, message, tmp_path):
     assert not any(tmp_path.iterdir())        # rejected before anything was built
 
 
-@pytest.mark.parametrize("config", [HarrisConfig(max_width=24), HarrisConfig(max_width=37,
-                                                                             gaussian=5)])
-def test_fast_memory_init_exports_the_same_verilog(config):
-    from harris_fpga.sim.verilator import _design_verilog
-    assert _design_verilog(config) == _design_verilog(config, fast_init=False)
+class _Rom(wiring.Component):
+    """A memory with initial contents, read at a registered address."""
+
+    addr: In(4)
+    data: Out(12)
+
+    def __init__(self, init):
+        self._init = init
+        super().__init__()
+
+    def elaborate(self, platform):
+        m = Module()
+        m.submodules.mem = mem = Memory(shape=12, depth=16, init=self._init)
+        port = mem.read_port()
+        m.d.comb += [port.addr.eq(self.addr), self.data.eq(port.data)]
+        return m
+
+
+@pytest.mark.parametrize("init", [[0] * 16, [5, 0, 4095, 17] + [0] * 11 + [1]])
+def test_memory_contents_are_exported_as_amaranth_would(init):
+    # The same $meminit_v2 cell as Amaranth's own back end, as one constant; none at all for
+    # contents that are all zero, which Verilator starts at zero (--x-initial 0).
+    from amaranth.back import rtlil
+
+    from harris_fpga.sim.verilator import _memory_init
+    with _memory_init():
+        fast = rtlil.convert(_Rom(init))
+    stock = rtlil.convert(_Rom(init))
+    if any(init):
+        assert fast == stock
+    else:
+        assert "$meminit" in stock and "$meminit" not in fast
+    assert "--x-initial" in _VERILATOR_FLAGS
+    assert _VERILATOR_FLAGS[_VERILATOR_FLAGS.index("--x-initial") + 1] == "0"
 
 
 def test_building_is_announced_only_for_a_compile(tmp_path, monkeypatch):
