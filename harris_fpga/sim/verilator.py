@@ -68,9 +68,12 @@ _PIPE_BYTES = 1 << 20
 # Verilator: -O3 and --x-assign fast pick speed over X-pessimism (Amaranth's Verilog initialises
 # every register, so there are no X values to model); --x-initial 0 starts the memories whose
 # initial contents are all zero, which are exported without them (see _memory_init), at zero,
-# as Amaranth does; no tracing, no assertions, no timing.
+# as Amaranth does; no tracing, no assertions, no timing. --output-split-cfuncs cuts the
+# per-cycle code, one function of ten thousand lines on a wide design, into functions g++
+# optimises in a third less time, and which run in slightly fewer instructions (callgrind).
 _VERILATOR_FLAGS = (
     "--cc", "--exe", "-O3", "--x-assign", "fast", "--x-initial", "0",
+    "--output-split-cfuncs", "5000",
     "--noassert", "--no-timing", "-Wno-fatal", "-Wno-lint", "-Wno-style", "--prefix", "Vdut",
 )
 # make: the model's per-cycle code with -O3 (8% fewer instructions per cycle than -O2, counted
