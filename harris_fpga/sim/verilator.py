@@ -70,7 +70,7 @@ _PIPE_BYTES = 1 << 20
 # initial contents are all zero, which are exported without them (see _memory_init), at zero,
 # as Amaranth does; no tracing, no assertions, no timing. --output-split-cfuncs cuts the
 # per-cycle code, one function of ten thousand lines on a wide design, into functions g++
-# optimises in a third less time, and which run in slightly fewer instructions (callgrind).
+# optimises in a sixth less CPU time, and which run in 1.5% fewer instructions (callgrind).
 _VERILATOR_FLAGS = (
     "--cc", "--exe", "-O3", "--x-assign", "fast", "--x-initial", "0",
     "--output-split-cfuncs", "5000",
