@@ -23,9 +23,8 @@ from ..serial.top import SerialDetector
 #: Defaults: 1024-pixel lines, the 3×3 window, 3 Mbaud (the FT2232H runs it reliably) and a
 #: 30 MHz core clock (an exact 10 clocks per bit), the highest the build has been measured to
 #: meet timing at: aimed at 48 MHz (12 MHz × 4; 800×600 at 60 frames/s with VESA blanking
-#: needs 40 MHz) it reached 32 MHz, stopped by the frame parser's state machine fanning out to
-#: the clock enable of its status register, before the parser's state, output and comparisons
-#: were registered (docs/timing.md). 30 MHz carries 640×480 at 60 frames/s with VESA blanking
+#: needs 40 MHz) it reaches 36.4 MHz, stopped by the frame parser's comparison of each
+#: received byte with the sync word (docs/timing.md). 30 MHz carries 640×480 at 60 frames/s with VESA blanking
 #: (25.175 MHz). 1024 rather than 640: the line buffers then fill their block
 #: RAMs exactly, so no read-data multiplexers join part-used RAMs, which costs fewer logic
 #: cells; 1280 needs more block RAM than the UP5K has. The 5×5 window does not fit
