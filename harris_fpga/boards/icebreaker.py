@@ -24,8 +24,8 @@ from ..serial.top import SerialDetector
 #: 30 MHz core clock (an exact 10 clocks per bit), the highest the build has been measured to
 #: meet timing at: aimed at 48 MHz (12 MHz × 4; 800×600 at 60 frames/s with VESA blanking
 #: needs 40 MHz) it reaches 36.4 MHz, stopped by the frame parser's comparison of each
-#: received byte with the sync word (docs/timing.md). 30 MHz carries 640×480 at 60 frames/s with VESA blanking
-#: (25.175 MHz). 1024 rather than 640: the line buffers then fill their block
+#: received byte with the sync word (docs/timing.md). 30 MHz carries 640×480 at 60 frames/s
+#: with VESA blanking (25.175 MHz). 1024 rather than 640: the line buffers then fill their block
 #: RAMs exactly, so no read-data multiplexers join part-used RAMs, which costs fewer logic
 #: cells; 1280 needs more block RAM than the UP5K has. The 5×5 window does not fit
 #: (``--gaussian 5`` fails placement), and neither does any of the front-end units
