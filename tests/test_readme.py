@@ -20,7 +20,12 @@ def test_quickstart_has_the_install_and_run_command_and_the_test_command():
 def test_ci_runs_the_readme_test_command():
     ci = (ROOT / ".ci" / "run").read_text()
     readme_test = quickstart_commands((ROOT / "README.md").read_text(encoding="utf-8"))[1]
-    assert f"\n{readme_test}\n" in ci and "readme_command.py test" in ci
+    # Each part of the command on its own line, in order (set -e stands for the `&&`).
+    lines = ci.splitlines()
+    parts = readme_test.split(" && ")
+    at = [lines.index(part) for part in parts]
+    assert at == sorted(at) and "set -euo pipefail" in lines
+    assert f"ci_test='{readme_test}'" in ci and "readme_command.py test" in ci
     assert "\nruff check .\n" in ci
 
 
