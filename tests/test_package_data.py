@@ -18,6 +18,7 @@ def test_every_data_file_is_package_data():
     files = [path.relative_to(PACKAGE).as_posix() for path in PACKAGE.rglob("*")
              if path.is_file() and path.suffix not in (".py", ".pyc")
              and "__pycache__" not in path.parts]
-    assert {"sim/harness.cpp", "sim/stream_drive.h", "bitstream/gatelevel.cpp"} <= set(files)
+    assert {"sim/harness.cpp", "sim/stream_drive.h", "bitstream/gatelevel.cpp",
+            "bitstream/gatelevel_link.cpp"} <= set(files)
     missing = [f for f in files if not any(fnmatch.fnmatch(f, p) for p in patterns)]
     assert missing == []

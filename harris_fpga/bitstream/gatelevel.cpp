@@ -1,60 +1,66 @@
-// Streams one frame through the gate-level netlist of the detector, compiled by Verilator.
+// Streams frames back to back through the gate-level netlist of the detector, compiled by
+// Verilator.
 //
-// Usage: gatelevel FRAME WIDTH HEIGHT THRESHOLD STALL SEED
-//   FRAME   raw 8-bit gray pixels, WIDTH × HEIGHT, raster order
+// Usage: gatelevel FRAMES STALL SEED {WIDTH HEIGHT THRESHOLD BUDGET ALL_MAXIMA}...
+//   FRAMES  the frames' raw 8-bit gray pixels, one after the other, each WIDTH × HEIGHT in
+//           raster order
 //   STALL   probability of an input bubble, and of the corner output not being ready, on each
 //           cycle, scaled by 2**32
+//   THRESHOLD, BUDGET, ALL_MAXIMA  the frame's run-time parameters, set on the ports as its
+//           first pixel is offered and held until the next frame's is
 //
 // The netlist is the detector as a board synthesises it, with a synchronous reset: the
 // harness holds reset for a few cycles, then offers the pixels with the stream rules kept
 // (an offered pixel holds until it is taken) and takes corner records. stdout gets one line
-// per corner record, "x y score corner eof", then "cycles N" once the frame's closing record
-// is out. The framing bits come from the Python layouts as -D definitions (PIXEL_EOL_BIT,
-// PIXEL_EOF_BIT, CORNER_X_BIT, CORNER_Y_BIT, CORNER_SCORE_BIT, CORNER_CORNER_BIT,
-// CORNER_EOF_BIT).
+// per corner record, its payload in hexadecimal, and "closed N" after each frame's closing
+// record, N the cycles since reset. The framing bits come from the Python layouts as -D
+// definitions (PIXEL_EOL_BIT, PIXEL_EOF_BIT, CORNER_EOF_BIT).
 
 #include "Vnetlist.h"
 #include "verilated.h"
 #include "stream_drive.h"
 
-#include <cerrno>
 #include <cstdint>
 #include <cstdio>
-#include <cstdlib>
 #include <memory>
 #include <vector>
 
 namespace {
 
-template <typename T>
-uint64_t field(const T& words, unsigned offset, unsigned width) {
-    uint64_t value = 0;
-    for (unsigned i = 0; i < width; ++i) {
-        const unsigned bit = offset + i;
-        value |= static_cast<uint64_t>((words[bit / 32] >> (bit % 32)) & 1) << i;
-    }
-    return value;
-}
+struct Frame {
+    uint64_t width, height, threshold, budget, all_maxima;
+    std::vector<uint8_t> pixels;
+};
 
 }  // namespace
 
 int main(int argc, char** argv) {
-    if (argc != 7) {
-        std::fprintf(stderr, "usage: %s FRAME WIDTH HEIGHT THRESHOLD STALL SEED\n", argv[0]);
+    if (argc < 9 || (argc - 4) % 5 != 0) {
+        std::fprintf(stderr, "usage: %s FRAMES STALL SEED {WIDTH HEIGHT THRESHOLD BUDGET "
+                     "ALL_MAXIMA}...\n", argv[0]);
         return 2;
     }
-    const uint64_t width = drive::parse(argv[2], "WIDTH");
-    const uint64_t height = drive::parse(argv[3], "HEIGHT");
-    const uint64_t threshold = drive::parse(argv[4], "THRESHOLD");
-    const uint64_t stall = drive::parse(argv[5], "STALL");
-    drive::Stalls stalls(stall, drive::parse(argv[6], "SEED"));
-    const uint64_t pixels = width * height;
-    std::vector<uint8_t> frame(pixels);
+    drive::Stalls stalls(drive::parse(argv[2], "STALL"), drive::parse(argv[3], "SEED"));
     FILE* in = std::fopen(argv[1], "rb");
-    if (pixels == 0 || in == nullptr || std::fread(frame.data(), 1, pixels, in) != pixels) {
-        std::fprintf(stderr, "cannot read %llu pixels from %s\n",
-                     static_cast<unsigned long long>(pixels), argv[1]);
+    if (in == nullptr) {
+        std::fprintf(stderr, "cannot open %s\n", argv[1]);
         return 2;
+    }
+    std::vector<Frame> frames;
+    uint64_t widest = 0;
+    for (int i = 4; i < argc; i += 5) {
+        Frame f{drive::parse(argv[i], "WIDTH"), drive::parse(argv[i + 1], "HEIGHT"),
+                drive::parse(argv[i + 2], "THRESHOLD"), drive::parse(argv[i + 3], "BUDGET"),
+                drive::parse(argv[i + 4], "ALL_MAXIMA"), {}};
+        f.pixels.resize(f.width * f.height);
+        if (f.pixels.empty()
+                || std::fread(f.pixels.data(), 1, f.pixels.size(), in) != f.pixels.size()) {
+            std::fprintf(stderr, "cannot read frame %zu's %llu pixels from %s\n", frames.size(),
+                         static_cast<unsigned long long>(f.pixels.size()), argv[1]);
+            return 2;
+        }
+        widest = f.width > widest ? f.width : widest;
+        frames.push_back(std::move(f));
     }
     std::fclose(in);
 
@@ -66,60 +72,69 @@ int main(int argc, char** argv) {
         top->clk = 1;
         top->eval();
     };
-    top->threshold = threshold;
     top->i_valid = 0;
     top->corners_ready = 0;
     top->rst = 1;
     for (int i = 0; i < 4; ++i) tick();
     top->rst = 0;
 
-    // The longest silence of a healthy design is its drain after the frame, a few lines.
-    const uint64_t idle_limit = 64 * (width + 64);
+    // The longest silence of a healthy design is its drain after a frame, a few lines.
+    const uint64_t idle_limit = 64 * (widest + 64);
+    const std::size_t words = sizeof top->corners_payload / sizeof top->corners_payload[0];
     uint64_t cycle = 0, idle = 0, next = 0;
-    bool offered = false, closed = false;
-    while (!closed) {
-        drive::offer_pixel(*top, offered, next, frame, width, stalls);
+    std::size_t fed = 0, closed = 0;
+    bool offered = false;
+    while (closed < frames.size()) {
+        if (fed < frames.size() && next == frames[fed].pixels.size()) {
+            ++fed;
+            next = 0;
+        }
+        if (fed < frames.size()) {
+            const Frame& f = frames[fed];
+            const bool was_offered = offered;
+            drive::offer_pixel(*top, offered, next, f.pixels, f.width, stalls);
+            if (offered && !was_offered && next == 0) {
+                top->threshold = f.threshold;
+                top->budget = f.budget;
+                top->all_maxima = f.all_maxima;
+            }
+        } else {
+            top->i_valid = 0;
+        }
         top->corners_ready = !stalls();
         top->clk = 0;
         top->eval();
         // Handshakes are sampled before the rising edge that completes them.
         const bool took_pixel = offered && top->i_ready;
         const bool took_corner = top->corners_valid && top->corners_ready;
-        uint64_t x = 0, y = 0, score = 0, corner = 0, eof = 0;
+        bool eof = false;
         if (took_corner) {
             const auto& p = top->corners_payload;
-            x = field(p, CORNER_X_BIT, 16);
-            y = field(p, CORNER_Y_BIT, 16);
-            score = field(p, CORNER_SCORE_BIT, 32);
-            corner = field(p, CORNER_CORNER_BIT, 1);
-            eof = field(p, CORNER_EOF_BIT, 1);
+            for (std::size_t i = words; i-- > 0;) std::printf("%08x", static_cast<unsigned>(p[i]));
+            std::printf("\n");
+            eof = (p[CORNER_EOF_BIT / 32] >> (CORNER_EOF_BIT % 32)) & 1;
         }
         top->clk = 1;
         top->eval();
+        ++cycle;
         if (took_pixel) {
             offered = false;
             ++next;
         }
-        if (took_corner) {
-            std::printf("%llu %llu %lld %llu %llu\n", static_cast<unsigned long long>(x),
-                        static_cast<unsigned long long>(y),
-                        static_cast<long long>(static_cast<int32_t>(static_cast<uint32_t>(score))),
-                        static_cast<unsigned long long>(corner),
-                        static_cast<unsigned long long>(eof));
-            closed = eof != 0;
+        if (eof) {
+            std::printf("closed %llu\n", static_cast<unsigned long long>(cycle));
+            ++closed;
         }
         idle = took_pixel || took_corner ? 0 : idle + 1;
         if (idle > idle_limit) {
-            std::fprintf(stderr, "no transfer for %llu cycles at cycle %llu: %llu of %llu "
-                         "pixels in\n", static_cast<unsigned long long>(idle_limit),
-                         static_cast<unsigned long long>(cycle),
-                         static_cast<unsigned long long>(next),
-                         static_cast<unsigned long long>(pixels));
+            std::fprintf(stderr, "no transfer for %llu cycles at cycle %llu: frame %zu, "
+                         "%llu pixels in, %zu frames closed\n",
+                         static_cast<unsigned long long>(idle_limit),
+                         static_cast<unsigned long long>(cycle), fed,
+                         static_cast<unsigned long long>(next), closed);
             return 3;
         }
-        ++cycle;
     }
-    std::printf("cycles %llu\n", static_cast<unsigned long long>(cycle));
     top->final();
     return 0;
 }

@@ -1,16 +1,18 @@
-"""Gate-level simulation: the detector as a board synthesises it, simulated cell by cell.
+"""Gate-level simulation: a board's design as the board synthesises it, simulated cell by cell.
 
 The RTL simulations check the design Amaranth describes; this checks what Yosys makes of it
-for a board: DSP inference and register folding, block RAM mapping, flip-flop initial values,
-LUT mapping. The detector is synthesised alone (no UART around it) with the board's
+for a board: DSP inference and register folding, block RAM and distributed RAM mapping,
+flip-flop initial values, LUT mapping. Either the detector alone or the whole UART board top
+(:class:`~harris_fpga.serial.top.SerialDetector`) is synthesised with the board's
 ``synth_ice40``/``synth_ecp5`` options and its DSP and memory choices, written out with
 ``write_verilog``, and compiled by Verilator together with Yosys's own models of the cells
 (``ice40/cells_sim.v``, ``ecp5/cells_sim.v`` from the YoWASP share folder; for the two ECP5
-blocks Yosys ships only as black boxes, :mod:`.ecp5_models`) and a small harness
-(``gatelevel.cpp``) that streams a frame in and writes the corner records out.
+blocks Yosys ships only as black boxes, :mod:`.ecp5_models`) and a small harness:
+``gatelevel.cpp`` streams frames into the detector and writes its corner records out,
+``gatelevel_link.cpp`` drives the board top's rx pin bit by bit and decodes its tx pin.
 
 The netlist is the logic, not its timing: cells switch in zero time, so this says nothing
-about the clock; nextpnr's report does that.
+about the clock; nextpnr's report does that. The board's PLL, pads and LEDs are not in it.
 """
 
 import os
@@ -21,21 +23,26 @@ import tempfile
 import time
 from pathlib import Path
 
+from typing import NamedTuple
+
 import numpy as np
 from amaranth.back import rtlil
 from amaranth.hdl import ClockDomain, ClockSignal, Module, ResetSignal
 from amaranth.lib import wiring
 from amaranth.lib.wiring import In, Out
 
+from .. import fixedpoint as fx
+from ..gateware.core import HarrisDetector
 from ..gateware.layouts import Corner, Pixel
+from ..gateware.threshold import THRESHOLD
+from ..serial.top import SerialDetector
 from ..sim.verilator import _DRIVE, _verilator
 from .ecp5_models import ecp5_models
 from .netlist import read_netlist
 from .toolchain import use_yowasp_where_missing
 
-__all__ = ["GateLevelNetlist", "synthesize", "yosys_share"]
-
-_HARNESS = Path(__file__).with_name("gatelevel.cpp")
+__all__ = ["GateLevelNetlist", "DetectorNetlist", "LinkNetlist", "GateLevelFrame", "synthesize",
+           "yosys_share"]
 
 #: Family → Yosys's synthesis command.
 _SYNTH = {"ice40": "synth_ice40", "ecp5": "synth_ecp5"}
@@ -50,15 +57,18 @@ _VERILATOR_FLAGS = (
 )
 
 
-class _Top(wiring.Component):
-    """The detector with its streams as plain ports, named for Verilator (no ``__``)."""
+class _DetectorTop(wiring.Component):
+    """The detector with its streams and run-time ports as plain ports, named for Verilator
+    (no ``__``). ``budget`` and ``all_maxima`` are ports whether or not the detector has them,
+    so that one harness drives every build; they reach the detector only where it has them.
+    """
 
     def __init__(self, detector):
         self._detector = detector
         super().__init__({
             "clk": In(1), "rst": In(1),
             "i_valid": In(1), "i_payload": In(Pixel), "i_ready": Out(1),
-            "threshold": In(detector.threshold.shape()),
+            "threshold": In(THRESHOLD), "budget": In(fx.BUDGET), "all_maxima": In(1),
             "corners_valid": Out(1), "corners_payload": Out(Corner), "corners_ready": In(1),
         })
 
@@ -73,6 +83,28 @@ class _Top(wiring.Component):
             self.corners_valid.eq(d.corners.valid), self.corners_payload.eq(d.corners.payload),
             d.corners.ready.eq(self.corners_ready),
         ]
+        if d.config.budget_unit:
+            m.d.comb += d.budget.eq(self.budget)
+        if d.config.cell is not None:
+            m.d.comb += d.all_maxima.eq(self.all_maxima)
+        return m
+
+
+class _LinkTop(wiring.Component):
+    """The UART board top with its clock and reset as ports, as the board's PLL drives them."""
+
+    def __init__(self, link):
+        self._link = link
+        super().__init__({"clk": In(1), "rst": In(1), "rx": In(1, init=1), "tx": Out(1),
+                          "busy": Out(1), "error": Out(1)})
+
+    def elaborate(self, platform):
+        m = Module()
+        m.domains.sync = ClockDomain()
+        m.d.comb += [ClockSignal("sync").eq(self.clk), ResetSignal("sync").eq(self.rst)]
+        m.submodules.link = link = self._link
+        m.d.comb += [link.rx.eq(self.rx), self.tx.eq(link.tx), self.busy.eq(link.busy),
+                     self.error.eq(link.error)]
         return m
 
 
@@ -87,13 +119,14 @@ def _yosys():
     return os.environ.get("YOSYS", "yosys")
 
 
-def synthesize(detector, *, family, synth_opts=(), out_dir):
-    """Synthesise ``detector`` for ``family`` and write its gate-level Verilog.
+def synthesize(design, *, family, synth_opts=(), out_dir):
+    """Synthesise ``design`` for ``family`` and write its gate-level Verilog.
 
     Parameters
     ----------
-    detector : HarrisDetector
-        Built as the board builds it (its DSP budget and multiplier).
+    design : HarrisDetector or SerialDetector
+        Built as the board builds it: the detector with its DSP budget, multiplier and line
+        memory, or the whole UART board top with the board's clock, baud and receive buffer.
     family : str
         ``"ice40"`` or ``"ecp5"``.
     synth_opts : sequence of str
@@ -104,7 +137,7 @@ def synthesize(detector, *, family, synth_opts=(), out_dir):
 
     Returns
     -------
-    GateLevelNetlist
+    DetectorNetlist or LinkNetlist
 
     Raises
     ------
@@ -113,10 +146,16 @@ def synthesize(detector, *, family, synth_opts=(), out_dir):
     """
     if family not in _SYNTH:
         raise ValueError(f"family must be one of {', '.join(_SYNTH)}, not {family!r}")
+    if isinstance(design, SerialDetector):
+        top, kind = _LinkTop(design), LinkNetlist
+    elif isinstance(design, HarrisDetector):
+        top, kind = _DetectorTop(design), DetectorNetlist
+    else:
+        raise TypeError(f"design must be a HarrisDetector or a SerialDetector, not {design!r}")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     started = time.perf_counter()
-    (out / "netlist.il").write_text(rtlil.convert(_Top(detector), name="netlist"))
+    (out / "netlist.il").write_text(rtlil.convert(top, name="netlist"))
     script = "; ".join([
         "read_rtlil netlist.il",
         " ".join([_SYNTH[family], *synth_opts, "-top netlist"]),
@@ -128,7 +167,7 @@ def synthesize(detector, *, family, synth_opts=(), out_dir):
     with open(out / "yosys.log", "w") as log:
         subprocess.run([_yosys(), "-q", "-w", "Ignoring.boxed.module.*abc9_flop", "-p", script],
                        cwd=out, check=True, stdout=log, stderr=subprocess.STDOUT)
-    return GateLevelNetlist(out, family, synth_s=time.perf_counter() - started)
+    return kind(out, family, design, synth_s=time.perf_counter() - started)
 
 
 class GateLevelNetlist:
@@ -138,13 +177,19 @@ class GateLevelNetlist:
     ----------
     folder : pathlib.Path
     family : str
+    design : HarrisDetector or SerialDetector
+        What was synthesised.
     synth_s, compile_s : float
         Seconds spent in Yosys and in the Verilator build (None until compiled).
     """
 
-    def __init__(self, folder, family, *, synth_s):
+    #: The C++ harness compiled with the netlist.
+    harness = None
+
+    def __init__(self, folder, family, design, *, synth_s):
         self.folder = Path(folder)
         self.family = family
+        self.design = design
         self.synth_s = synth_s
         self.compile_s = None
         self._exe = None
@@ -183,16 +228,15 @@ class GateLevelNetlist:
         exe, env, _ = _verilator()
         models = self._models()
         include = yosys_share() / self.family
-        defines = _field_defines()
         started = time.perf_counter()
         work = Path(tempfile.mkdtemp(prefix="verilator-", dir=self.folder))
         try:
-            shutil.copy(_HARNESS, work / "gatelevel.cpp")
+            shutil.copy(self.harness, work / self.harness.name)
             shutil.copy(_DRIVE, work / _DRIVE.name)
-            command = [exe, *_VERILATOR_FLAGS, "-CFLAGS", " ".join(defines),
+            command = [exe, *_VERILATOR_FLAGS, "-CFLAGS", " ".join(_field_defines()),
                        f"-I{include}", "-j", str(min(os.cpu_count() or 1, 4)),
                        "--top-module", "netlist", "--Mdir", "obj", "-o", "gatelevel",
-                       str(self.folder / "netlist.v"), *map(str, models), "gatelevel.cpp"]
+                       str(self.folder / "netlist.v"), *map(str, models), self.harness.name]
             done = subprocess.run(command, cwd=work, env=env, capture_output=True, text=True)
             if done.returncode != 0:
                 last = (done.stderr.strip().splitlines() or ["no output"])[-1]
@@ -206,53 +250,122 @@ class GateLevelNetlist:
         self._exe = target
         return target
 
-    def run(self, gray, *, threshold=0, stall=0.0, seed=0):
-        """Stream ``gray`` through the netlist.
+    def _simulate(self, arguments):
+        """Run the compiled harness; its stdout and the seconds it took."""
+        exe = self.compile()
+        started = time.perf_counter()
+        done = subprocess.run([str(exe), *map(str, arguments)], capture_output=True, text=True)
+        seconds = time.perf_counter() - started
+        if done.returncode != 0:
+            # Verilator writes a model's $fatal to stdout, the harness its errors to stderr.
+            last = "\n".join((done.stdout + done.stderr).strip().splitlines()[-3:])
+            raise RuntimeError(f"the gate-level simulation failed ({done.returncode}): {last}")
+        return done.stdout, seconds
+
+
+class GateLevelFrame(NamedTuple):
+    """One frame out of the detector's netlist."""
+
+    #: N×5 int64 (x, y, score, dx, dy) of the corner records, in the order they came out (the
+    #: columns of :data:`harris_fpga.model.CORNER_FIELDS`).
+    corners: np.ndarray
+    #: The frame's threshold, from its closing record.
+    threshold: int
+    #: Clock cycles from reset release to the closing record.
+    cycles: int
+
+
+class DetectorNetlist(GateLevelNetlist):
+    """The detector's netlist, driven frame by frame by ``gatelevel.cpp``."""
+
+    harness = Path(__file__).with_name("gatelevel.cpp")
+
+    def run(self, frames, *, stall=0.0, seed=0):
+        """Stream ``frames`` back to back through the netlist, as the RTL tests do.
+
+        Parameters
+        ----------
+        frames : list of (numpy.ndarray, HarrisConfig)
+            Each frame with the run-time parameters presented with its first pixel, as
+            :func:`harris_fpga.model.harris_sequence` takes them.
+        stall : float
+            Per-cycle probability of an input bubble and of output back-pressure.
+        seed : int
 
         Returns
         -------
-        (numpy.ndarray, int, float)
-            The corner records (x, y, score) of the pixels flagged as corners, in the order
-            they came out; the cycles from reset release to the closing record; the seconds
-            the simulation took.
+        (list of GateLevelFrame, float)
+            The frames and the seconds the simulation took.
 
         Raises
         ------
         RuntimeError
             If the netlist stops moving or breaks the corner stream's framing.
         """
-        gray = np.ascontiguousarray(gray, dtype=np.uint8)
-        height, width = gray.shape
-        exe = self.compile()
-        started = time.perf_counter()
+        config = self.design.config
+        grays = [np.ascontiguousarray(gray, dtype=np.uint8) for gray, _ in frames]
+        arguments = [round(float(stall) * 2 ** 32), int(seed)]
+        for gray, (_, given) in zip(grays, frames):
+            if given.hardware != config.hardware:
+                raise ValueError(f"a frame's design {given!r} is not the netlist's {config!r}")
+            arguments += [gray.shape[1], gray.shape[0], given.threshold, given.budget,
+                          int(given.all_maxima)]
         with tempfile.TemporaryDirectory(prefix="gatelevel-") as tmp:
-            frame = Path(tmp) / "frame.u8"
-            gray.tofile(frame)
-            done = subprocess.run([str(exe), str(frame), str(width), str(height),
-                                   str(int(threshold)), str(round(float(stall) * 2 ** 32)),
-                                   str(int(seed))], capture_output=True, text=True)
-        seconds = time.perf_counter() - started
-        if done.returncode != 0:
-            raise RuntimeError(f"the gate-level simulation failed ({done.returncode}): "
-                               f"{done.stderr.strip()}")
-        lines = done.stdout.split("\n")
-        cycles = int(lines[-2].split()[1])
-        rows = np.array([[int(v) for v in line.split()] for line in lines[:-2]],
-                        dtype=np.int64).reshape(-1, 5)
-        if not (len(rows) and rows[-1, 4] == 1 and rows[:-1, 4].sum() == 0
-                and tuple(rows[-1, :2]) == (width - 1, height - 1)):
-            raise RuntimeError("the netlist's corner stream does not close the frame with one "
-                               "record at its last pixel")
-        return rows[rows[:, 3] == 1, :3], cycles, seconds
+            path = Path(tmp) / "frames.u8"
+            path.write_bytes(b"".join(gray.tobytes() for gray in grays))
+            stdout, seconds = self._simulate([path, *arguments])
+        layout = Corner.as_shape()
+        results, records = [], []
+        for line in stdout.split("\n")[:-1]:
+            if line.startswith("closed "):
+                *_, last = records
+                records = np.array(records[:-1], dtype=np.int64).reshape(-1, 7)
+                gray = grays[len(results)]
+                if (last[5], last[6], *last[:2]) != (0, 1, gray.shape[1] - 1, gray.shape[0] - 1) \
+                        or np.any(records[:, 6]) or not np.all(records[:, 5]):
+                    raise RuntimeError(f"the netlist's corner stream does not close frame "
+                                       f"{len(results)} with one record at its last pixel")
+                results.append(GateLevelFrame(records[:, :5], int(last[2]),
+                                              int(line.split()[1])))
+                records = []
+                continue
+            record = layout.from_bits(int(line, 16))
+            records.append([record.x, record.y, record.score, record.dx, record.dy,
+                            record.corner, record.eof])
+        return results, seconds
+
+
+class LinkNetlist(GateLevelNetlist):
+    """The UART board top's netlist, driven bit by bit on its ``rx`` pin by
+    ``gatelevel_link.cpp``, which decodes the bytes of its ``tx`` pin.
+    """
+
+    harness = Path(__file__).with_name("gatelevel_link.cpp")
+
+    def run(self, data, *, quiet_cycles):
+        """Send ``data`` to the board as 8N1 bytes at its divisor, back to back, and receive
+        what it sends until its ``tx`` line has been quiet for ``quiet_cycles`` after the last
+        byte went.
+
+        Returns
+        -------
+        (bytes, int, float)
+            The bytes received, the clock cycles run and the seconds the simulation took.
+        """
+        with tempfile.TemporaryDirectory(prefix="gatelevel-") as tmp:
+            sent, received = Path(tmp) / "sent.bin", Path(tmp) / "received.bin"
+            sent.write_bytes(bytes(data))
+            stdout, seconds = self._simulate([sent, received, self.design.divisor,
+                                              int(quiet_cycles)])
+            reply = received.read_bytes()
+        return reply, int(stdout.split()[1]), seconds
 
 
 def _field_defines():
-    """-D definitions telling the harness where each field sits in the payloads."""
+    """-D definitions telling the harnesses where the framing bits sit in the payloads."""
     pixel, corner = Pixel.as_shape(), Corner.as_shape()
-    bits = dict(PIXEL_EOL_BIT=pixel["eol"].offset, PIXEL_EOF_BIT=pixel["eof"].offset,
-                CORNER_X_BIT=corner["x"].offset, CORNER_Y_BIT=corner["y"].offset,
-                CORNER_SCORE_BIT=corner["score"].offset,
-                CORNER_CORNER_BIT=corner["corner"].offset, CORNER_EOF_BIT=corner["eof"].offset)
     if pixel["data"].offset != 0:
         raise AssertionError("the harness places pixel data at bit 0")
+    bits = dict(PIXEL_EOL_BIT=pixel["eol"].offset, PIXEL_EOF_BIT=pixel["eof"].offset,
+                CORNER_EOF_BIT=corner["eof"].offset)
     return tuple(f"-D{name}={value}" for name, value in sorted(bits.items()))

@@ -18,7 +18,8 @@ from ..serial.top import SerialDetector
 from ..wire import HEADER
 from .protocol import HEADER_SIZE, SYNC, RecordDecoder, crc16
 
-__all__ = ["SIM_CLK_FREQ", "SIM_BAUD", "uart_write", "uart_reader", "SimulatedLink"]
+__all__ = ["SIM_CLK_FREQ", "SIM_BAUD", "uart_write", "uart_reader", "quiet_patience",
+           "SimulatedLink"]
 
 SIM_CLK_FREQ = 6_000_000
 SIM_BAUD = 3_000_000
@@ -97,6 +98,16 @@ def _largest_frame(chunks, max_width):
     return largest
 
 
+def quiet_patience(board, chunks, *, whole=False):
+    """Clock cycles the board's ``tx`` line can stay quiet, once ``chunks`` are sent, before
+    no more records can come: the idle timeout, padding the largest frame announced, the
+    detector's latency, and a record in flight. ``whole``: the chunks are whole frames, so
+    none waits for the idle timeout to be padded, and only the latency and a record count.
+    """
+    padding = 0 if whole else board.idle_cycles + _largest_frame(chunks, board.config.max_width)
+    return padding + 8 * board.config.max_width + 200 * board.divisor
+
+
 class SimulatedLink:
     """Runs byte streams through a simulated :class:`SerialDetector` and decodes the replies.
 
@@ -164,11 +175,7 @@ class SimulatedLink:
                     sent += len(piece)
                     if progress is not None:
                         progress(sent)
-            # Give up once the line has been quiet for longer than any frame can take to
-            # finish: the idle timeout, padding the largest frame announced, the detector's
-            # latency, and a record in flight.
-            patience = (dut.idle_cycles + _largest_frame(chunks, dut.config.max_width)
-                        + 8 * dut.config.max_width + 200 * divisor)
+            patience = quiet_patience(dut, chunks)
             consumed = quiet = 0
             while len(decoded) < frames and quiet < patience:
                 await ctx.tick().repeat(10 * divisor)

@@ -1,7 +1,8 @@
-// The input side of the two C++ harnesses, the Verilator one (harris_fpga/sim/harness.cpp) and
-// the gate-level one (harris_fpga/bitstream/gatelevel.cpp): argument parsing, the seeded stall
-// draws and the pixel offer, so that both drive the detector exactly as Amaranth's simulator
-// does. PIXEL_EOL_BIT and PIXEL_EOF_BIT come from the Python layouts as -D definitions.
+// The input side of the C++ harnesses, the Verilator one (harris_fpga/sim/harness.cpp) and the
+// gate-level ones (harris_fpga/bitstream/gatelevel.cpp, and for its argument parsing
+// gatelevel_link.cpp): argument parsing, the seeded stall draws and the pixel offer, so that
+// they drive the detector exactly as Amaranth's simulator does. PIXEL_EOL_BIT and
+// PIXEL_EOF_BIT come from the Python layouts as -D definitions.
 
 #pragma once
 
