@@ -10,11 +10,12 @@ as those classes', so a simulation of the core describes this build cycle for cy
 """
 
 from amaranth.hdl import Cat, ClockSignal, Const, Instance, Module, Shape, Signal, Value
+from amaranth.lib.fifo import SyncFIFO
 
 from ..gateware.line_memory import LineMemory
 from ..gateware.multiplier import PipelinedMultiplier
 
-__all__ = ["ECP5Multiplier", "ECP5LineMemory", "dp16kd_width"]
+__all__ = ["ECP5Multiplier", "ECP5LineMemory", "ECP5DistributedFIFO", "dp16kd_width"]
 
 
 class ECP5Multiplier(PipelinedMultiplier):
@@ -97,4 +98,18 @@ class ECP5LineMemory(LineMemory):
                 **ports)
             words.append(out[:len(chunk)])
         m.d.comb += self.r_data.eq(Cat(*words))
+        return m
+
+
+class ECP5DistributedFIFO(SyncFIFO):
+    """A :class:`~amaranth.lib.fifo.SyncFIFO` whose storage is distributed RAM.
+
+    Left to itself, Yosys puts a 256-byte queue in a block RAM and merges the register that
+    reads it into the block's read, whose unregistered output (5.8 ns) then feeds the logic
+    behind it; the distributed RAM's read is a few LUT levels.
+    """
+
+    def elaborate(self, platform):
+        m = super().elaborate(platform)
+        m.submodules.storage.attrs["ram_style"] = "distributed"
         return m

@@ -13,14 +13,13 @@ import sys
 
 from amaranth.hdl import Elaboratable, Instance, Module, Signal
 from amaranth.lib import io
-from amaranth.lib.fifo import SyncFIFO
 from amaranth_boards.ulx3s import (ULX3S_12F_Platform, ULX3S_25F_Platform, ULX3S_45F_Platform,
                                    ULX3S_85F_Platform)
 
 from ..config import HarrisConfig
 from ..bitstream import BoardTop, board_main, detector_config
 from ..bitstream.clocks import ecp5_pll, pll_domain
-from ..bitstream.ecp5 import ECP5LineMemory, ECP5Multiplier
+from ..bitstream.ecp5 import ECP5DistributedFIFO, ECP5LineMemory, ECP5Multiplier
 from ..serial.top import SerialDetector
 
 #: Variant → platform.
@@ -32,13 +31,14 @@ VARIANTS = {
 }
 DEFAULT_VARIANT = "85F"
 
-#: Defaults: 1080p lines, the 5×5 window, 3 Mbaud (the FT231X's top rate) and a 60 MHz core
-#: clock (an exact 20 clocks per bit), the highest round clock the build meets timing at with
-#: the front-end units all built (32-pixel cells of 8 corners, sub-pixel offsets, budget):
-#: aimed at 150 MHz (1080p60 with CEA-861 blanking needs 148.5 MHz) it reaches 67 MHz, stopped
-#: by the grid selection comparing a block RAM's unregistered read with a score in one clock.
-#: 60 MHz carries 720p at 48 frames/s and 1080p at 24 with CEA-861 blanking.
-DEFAULTS = dict(max_width=1920, gaussian=5, clock_mhz=60.0, baud=3_000_000,
+#: Defaults: 1080p lines, the 5×5 window, 3 Mbaud (the FT231X's top rate) and a 75 MHz core
+#: clock (an exact 25 clocks per bit), at which the build meets timing with the front-end
+#: units all built (32-pixel cells of 8 corners, sub-pixel offsets, budget): it reaches
+#: 96 MHz, stopped by the ready path through the grid selection (the corner output's ready,
+#: through the budget unit and the selection's stall, to the enables of its input counters).
+#: 1080p60 with CEA-861 blanking needs 148.5 MHz; 75 MHz carries 720p at 60 frames/s and
+#: 1080p at 30 with CEA-861 blanking (74.25 MHz).
+DEFAULTS = dict(max_width=1920, gaussian=5, clock_mhz=75.0, baud=3_000_000,
                 cell=32, per_cell=8, subpixel=True, budget_unit=True)
 
 #: How this board builds the detector: Yosys maps neither a multiplier's registers nor a block
@@ -65,9 +65,9 @@ class ULX3STop(Elaboratable):
     def __init__(self, *, config: HarrisConfig, clock_hz: float, baud: int):
         self.pll = ecp5_pll(25e6, clock_hz)
         # The receive buffer in distributed RAM: a block RAM's unregistered output is too slow
-        # for the clock, and a frame's bytes come ten bit times apart.
+        # for the clock.
         self.link = SerialDetector(config=config, clk_freq=self.pll.f_out, baud=baud,
-                                   rx_buffer=SyncFIFO, **DETECTOR)
+                                   rx_buffer=ECP5DistributedFIFO, **DETECTOR)
 
     def elaborate(self, platform):
         m = Module()

@@ -2,11 +2,11 @@
 
 from amaranth.hdl import Module, Mux, Signal, signed, unsigned
 from amaranth.lib import data, stream, wiring
-from amaranth.lib.memory import Memory
 from amaranth.lib.wiring import In, Out
 
 from .. import fixedpoint as fx
 from .layouts import Corner
+from .line_memory import LineMemory
 from .stream import datapath
 from .threshold import THRESHOLD
 
@@ -36,18 +36,23 @@ def _length(m, value, name):
 
 def hist_bin(m, value, name, *, en=1):
     """:func:`harris_fpga.fixedpoint.hist_bin` of an unsigned value, in the register it
-    returns, two clocks (enabled by ``en``) after ``value``: the bit length in the first, as a
-    priority encoder and a barrel shifter in one clock do not fit 150 MHz.
+    returns, three clocks (enabled by ``en``) after ``value``: the bit length (a priority
+    encoder), then the shift it gives (a subtraction), then the shift (a barrel shifter), as
+    any two of them in one clock do not fit 150 MHz.
     """
     length = _length(m, value, f"{name}_length")
     held = Signal(value.shape(), name=f"{name}_value")
     held_length = Signal(length.shape(), name=f"{name}_held_length")
+    shifted = Signal(value.shape(), name=f"{name}_shifted")
+    wide = Signal(name=f"{name}_wide")                        # more bits than the mantissa
+    shift = Signal(range(len(value)), name=f"{name}_shift")  # to the mantissa, when wide
+    exponent = Signal(_CODE, name=f"{name}_exponent")       # the code's top bits, when wide
     code = Signal(_CODE, name=name)
-    mantissa = (held >> (held_length - 1 - _M).as_unsigned())[:_M]
     with m.If(en):
         m.d.sync += [held.eq(value), held_length.eq(length),
-                     code.eq(Mux(held_length > _M, ((held_length - _M) << _M) | mantissa,
-                                 held))]
+                     shifted.eq(held), wide.eq(held_length > _M),
+                     shift.eq(held_length - 1 - _M), exponent.eq((held_length - _M) << _M),
+                     code.eq(Mux(wide, exponent | (shifted >> shift)[:_M], shifted))]
     return code
 
 
@@ -62,7 +67,8 @@ class CornerBudget(wiring.Component):
     :func:`harris_fpga.model.budget_threshold` from the scores of the frame before.
 
     The kept scores are counted in a block RAM of :data:`~harris_fpga.fixedpoint.HIST_BINS`
-    saturating 16-bit bins as they pass. When the next frame asks (``request``), the bins are
+    saturating 16-bit bins as they pass (made by ``line_memory``, whose ``latency`` the
+    counting and the scan follow). When the next frame asks (``request``), the bins are
     read from the top down, and cleared, until their sum reaches the target; the answer comes
     on ``next``. A frame's first request after reset has no frame before it and gets its own
     threshold, as does a request with target 0.
@@ -77,7 +83,10 @@ class CornerBudget(wiring.Component):
         The frame's threshold, one per request.
     """
 
-    def __init__(self):
+    def __init__(self, *, line_memory=LineMemory):
+        if not callable(line_memory):
+            raise TypeError(f"Line memory must be a class or a factory, not {line_memory!r}")
+        self._line_memory = line_memory
         super().__init__({
             "i": In(stream.Signature(Corner)),
             "o": Out(stream.Signature(Corner)),
@@ -87,13 +96,12 @@ class CornerBudget(wiring.Component):
         datapath(self.o)
 
     def elaborate(self, platform):
-        # Counting runs at a corner per clock: a pipeline finds each score's bin, reads the
-        # bin and writes it back incremented the next cycle; the read port is transparent, so
-        # a corner of the same bin right behind reads the incremented count.
+        # Counting runs at a corner per clock: a pipeline finds each score's bin and reads the
+        # bin; the count comes out of the memory `lat` clocks later, is registered with the
+        # increments the read missed forwarded, and is written back + 1 the clock after.
         m = Module()
-        m.submodules.hist = hist = Memory(shape=fx.HIST_COUNT, depth=fx.HIST_BINS, init=[])
-        wr = hist.write_port()
-        rd = hist.read_port(transparent_for=(wr,))
+        m.submodules.hist = hist = self._line_memory(fx.HIST_COUNT, fx.HIST_BINS)
+        lat = hist.latency
         top = (1 << fx.HIST_COUNT.width) - 1
 
         collecting = Signal()
@@ -108,31 +116,66 @@ class CornerBudget(wiring.Component):
                          self.o.payload.eq(self.i.payload)]
         take = self.i.valid & self.i.ready
         counted = take & self.i.payload.corner
-        # A: the score; L: its bit length; B: its bin, read; C: the bin's count on the port,
-        # written back + 1.
+        # A: the score; L, S: its bit length and shift; B: its bin, read; then `lat` clocks
+        # to the count on the port, a clock that registers it (forwarded) and works out + 1,
+        # and the write stage.
         a_valid, a_score = Signal(), Signal(fx.SCORE.width - 1)
         l_valid = Signal()
+        sh_valid = Signal()
         b_valid = Signal()
-        c_valid, c_code = Signal(), Signal(_CODE)
         b_code = hist_bin(m, a_score, "score_bin")
         m.d.sync += [a_valid.eq(counted), a_score.eq(self.i.payload.score),
-                     l_valid.eq(a_valid), b_valid.eq(l_valid),
-                     c_valid.eq(b_valid), c_code.eq(b_code)]
+                     l_valid.eq(a_valid), sh_valid.eq(l_valid), b_valid.eq(sh_valid)]
+        # c_valid[k], c_code[k]: the bin read k clocks ago; the last is the write stage's.
+        c_valid = [b_valid] + [Signal(name=f"c_valid{k}") for k in range(1, lat + 3)]
+        c_code = [b_code] + [Signal(_CODE, name=f"c_code{k}") for k in range(1, lat + 3)]
+        for k in range(1, lat + 3):
+            m.d.sync += [c_valid[k].eq(c_valid[k - 1]), c_code[k].eq(c_code[k - 1])]
+        w_valid, w_code = c_valid[-1], c_code[-1]
+        b_count = Signal(fx.HIST_COUNT)           # the bin's count, a clock before the write
+        bumped = Mux(b_count == top, top, b_count + 1)
+        w_count = Signal(fx.HIST_COUNT)           # and + 1, written
+        m.d.sync += w_count.eq(bumped)
+        # The read misses the writes of its clock and the `lat` + 1 after: when the count
+        # comes out, the corner just ahead is bumping its count, the one before it writing,
+        # the others in the history; whether each is of the same bin is worked out a clock
+        # before.
+        h_valid = [Signal(name=f"h_valid{k}") for k in range(1, lat)]
+        h_code = [Signal(_CODE, name=f"h_code{k}") for k in range(1, lat)]
+        h_count = [Signal(fx.HIST_COUNT, name=f"h_count{k}") for k in range(1, lat + 1)]
+        m.d.sync += [a.eq(b) for a, b in zip(h_valid, [w_valid, *h_valid])]
+        m.d.sync += [a.eq(b) for a, b in zip(h_code, [w_code, *h_code])]
+        m.d.sync += [a.eq(b) for a, b in zip(h_count, [w_count, *h_count])]
+        ahead = list(zip([*c_valid[lat:], *h_valid], [*c_code[lat:], *h_code]))
+        same = Signal(len(ahead))
+        m.d.sync += [same[d].eq(v & (code == c_code[lat - 1])) for d, (v, code) in
+                     enumerate(ahead)]
+        forwarded = hist.r_data
+        for d, value in reversed(list(enumerate([bumped, w_count, *h_count]))):
+            forwarded = Mux(same[d], value, forwarded)
+        m.d.sync += b_count.eq(forwarded)
         with m.If(counted):
             m.d.sync += count.eq(Mux(count == top, top, count + 1))
         with m.If(take & self.i.payload.eof):
             m.d.sync += [collecting.eq(0), primed.eq(1)]
-        counting = a_valid | l_valid | b_valid | c_valid
+        counting = a_valid | l_valid | sh_valid | b_valid
+        for v in c_valid[1:]:
+            counting = counting | v
 
         # Scan state.
         target = Signal(fx.BUDGET)
         fallback = Signal(THRESHOLD)
         j = Signal(_CODE)                         # bin being read
-        s_valid, s_bin = Signal(), Signal(_CODE)  # bin whose count is on rd.data
+        # s_valid[k], s_bin[k]: the bin read k + 1 clocks ago; its count is on the port at
+        # the last, registered in q_count.
+        s_valid = [Signal(name=f"s_valid{k}") for k in range(lat)]
+        s_bin = [Signal(_CODE, name=f"s_bin{k}") for k in range(lat)]
+        q_valid, q_bin, q_count = Signal(), Signal(_CODE), Signal(fx.HIST_COUNT)
         total = Signal(fx.HIST_COUNT.width + 1)
         t_valid, t_bin = Signal(), Signal(_CODE)  # bin whose sum from the top is in total
         found = Signal()
         found_bin = Signal(_CODE)
+        floor = Signal(THRESHOLD.width + 1)
         result = Signal(THRESHOLD)
 
         # Codes for the rule below the histogram, computed while the bins are read.
@@ -148,14 +191,14 @@ class CornerBudget(wiring.Component):
 
         scanning = Signal()
         m.d.comb += [
-            rd.addr.eq(Mux(scanning, j, b_code)),
-            rd.en.eq(1),
-            wr.addr.eq(Mux(scanning, s_bin, c_code)),
+            hist.r_addr.eq(Mux(scanning, j, b_code)),
+            hist.en.eq(1),
+            hist.w_addr.eq(Mux(scanning, s_bin[-1], w_code)),
         ]
         with m.If(scanning):
-            m.d.comb += [wr.en.eq(s_valid), wr.data.eq(0)]
+            m.d.comb += [hist.we.eq(s_valid[-1]), hist.w_data.eq(0)]
         with m.Else():
-            m.d.comb += [wr.en.eq(c_valid), wr.data.eq(Mux(rd.data == top, top, rd.data + 1))]
+            m.d.comb += [hist.we.eq(w_valid), hist.w_data.eq(w_count)]
 
         m.d.comb += self.next.payload.eq(result)
         with m.FSM():
@@ -166,44 +209,60 @@ class CornerBudget(wiring.Component):
                                  fallback.eq(self.request.payload.threshold)]
                     with m.If(primed):
                         m.d.sync += [j.eq(fx.HIST_BINS - 1), found.eq(0), total.eq(0),
-                                     s_valid.eq(0), t_valid.eq(0)]
+                                     q_valid.eq(0), t_valid.eq(0)]
+                        m.d.sync += [v.eq(0) for v in s_valid]
                         m.next = "SCAN"
                     with m.Else():
                         m.d.sync += result.eq(self.request.payload.threshold)
                         m.next = "ANSWER"
             with m.State("SCAN"):
-                # Bin j is read; the count of s_bin is on the port (and is cleared); total
-                # holds the sum from the top down to t_bin.
+                # Bin j is read; the count of s_bin[-1] is on the port (and is cleared), that
+                # of q_bin in q_count; total holds the sum from the top down to t_bin.
                 m.d.comb += scanning.eq(1)
                 m.d.sync += [
-                    s_valid.eq(j != 0), s_bin.eq(j), j.eq(Mux(j == 0, 0, j - 1)),
-                    t_valid.eq(s_valid), t_bin.eq(s_bin),
+                    s_valid[0].eq(j != 0), s_bin[0].eq(j), j.eq(Mux(j == 0, 0, j - 1)),
+                    q_valid.eq(s_valid[-1]), q_bin.eq(s_bin[-1]), q_count.eq(hist.r_data),
+                    t_valid.eq(q_valid), t_bin.eq(q_bin),
                     code_target.eq(hist_bin(m, target, "target_bin")),
                     code_count.eq(hist_bin(m, count, "count_bin")),
                     code_start.eq(hist_bin(m, start, "start_bin")),
                     start.eq(last_threshold + 1),
                 ]
-                with m.If(s_valid):
-                    add = total + rd.data
-                    m.d.sync += total.eq(Mux(add > top, top, add))
+                m.d.sync += [a.eq(b) for a, b in zip(s_valid[1:], s_valid)]
+                m.d.sync += [a.eq(b) for a, b in zip(s_bin[1:], s_bin)]
+                with m.If(q_valid):
+                    # Both terms are at most `top`: the sum's top bit says it is over.
+                    add = total + q_count
+                    m.d.sync += total.eq(Mux(add[fx.HIST_COUNT.width], top, add))
                 with m.If(t_valid & ~found & (total >= target)):
                     m.d.sync += [found.eq(1), found_bin.eq(t_bin)]
-                with m.If(~s_valid & ~t_valid & (j == 0)):
+                idle = ~q_valid & ~t_valid & (j == 0)
+                for v in s_valid:
+                    idle = idle & ~v
+                with m.If(idle):
                     m.next = "LOWER"
+            # One carry chain a clock: the deficit, at least one bin, the bins lowered.
             with m.State("LOWER"):
                 m.d.sync += deficit.eq((code_target - code_count) << fx.BUDGET_STEP)
+                m.next = "CLAMP"
+            with m.State("CLAMP"):
+                m.d.sync += deficit.eq(Mux(deficit < 1, 1, deficit))
                 m.next = "STEP"
             with m.State("STEP"):
-                m.d.sync += lowered.eq(code_start - Mux(deficit < 1, 1, deficit))
+                m.d.sync += lowered.eq(code_start - deficit)
                 m.next = "CHOOSE"
             with m.State("CHOOSE"):
                 m.d.sync += chosen.eq(Mux(found, found_bin, Mux(lowered < 1, 1, lowered)))
                 m.next = "FLOOR"
+            # The bin's floor, then less one, a shift and a subtraction in two clocks.
             with m.State("FLOOR"):
+                m.d.sync += floor.eq(_hist_floor(chosen))
+                m.next = "RESULT"
+            with m.State("RESULT"):
                 with m.If((target == 0) | (~found & (count == 0))):
                     m.d.sync += result.eq(Mux(target == 0, fallback, 0))
                 with m.Else():
-                    m.d.sync += result.eq(_hist_floor(chosen) - 1)
+                    m.d.sync += result.eq(floor - 1)
                 m.next = "ANSWER"
             with m.State("ANSWER"):
                 m.d.comb += self.next.valid.eq(1)

@@ -187,12 +187,13 @@ class HarrisDetector(wiring.Component):
         if cfg.cell is not None:
             m.submodules.selection = cs = GridSelection(thr.output_layout,
                                                         max_width=cfg.max_width, cell=cfg.cell,
-                                                        per_cell=cfg.per_cell)
+                                                        per_cell=cfg.per_cell,
+                                                        line_memory=self._line_memory)
         else:
             m.submodules.corner_stream = cs = CornerStream(thr.output_layout)
         out = cs.o
         if cfg.budget_unit:
-            m.submodules.budget = budget = CornerBudget()
+            m.submodules.budget = budget = CornerBudget(line_memory=self._line_memory)
             wiring.connect(m, cs.o, budget.i)
             out = budget.o
         wiring.connect(m, wiring.flipped(self.corners), out)

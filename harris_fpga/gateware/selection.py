@@ -2,11 +2,11 @@
 
 from amaranth.hdl import Module, Mux, Signal, unsigned
 from amaranth.lib import data, stream, wiring
-from amaranth.lib.memory import Memory
 from amaranth.lib.wiring import In, Out
 
 from .. import fixedpoint as fx
 from .layouts import COORD, Corner, check_layout
+from .line_memory import LineMemory
 from .stream import datapath, framed_stream
 from .threshold import THRESHOLD
 
@@ -30,6 +30,9 @@ class GridSelection(wiring.Component):
     max_width : int
     cell : int
     per_cell : int
+    line_memory : callable
+        Makes each bank's memory (see :class:`~.line_memory.LineMemory`); the fill path
+        follows its ``latency``.
 
     Attributes
     ----------
@@ -43,7 +46,7 @@ class GridSelection(wiring.Component):
         Corner records, then the frame's closing record (``eof`` set, ``corner`` clear).
     """
 
-    def __init__(self, input_layout, *, max_width, cell, per_cell):
+    def __init__(self, input_layout, *, max_width, cell, per_cell, line_memory=LineMemory):
         check_layout(input_layout, {"score": fx.SCORE, "mask": None})
         for name, value in (("Maximum width", max_width), ("Cell size", cell),
                             ("Corners per cell", per_cell)):
@@ -59,6 +62,9 @@ class GridSelection(wiring.Component):
         self._max_width = max_width
         self._cell = cell
         self._per_cell = per_cell
+        if not callable(line_memory):
+            raise TypeError(f"Line memory must be a class or a factory, not {line_memory!r}")
+        self._line_memory = line_memory
         self._offsets = "dx" in dict(input_layout)
         entry = {"score": unsigned(fx.SCORE.width - 1), "lx": range(cell), "ly": range(cell)}
         if self._offsets:
@@ -89,23 +95,27 @@ class GridSelection(wiring.Component):
 
     def elaborate(self, platform):
         # Two banks of memory, one word of per_cell entries per cell of a band: the band
-        # being filled, and the band before it being emitted. A corner reads its cell's word
-        # as it arrives, compares the next cycle and writes the merged word the cycle after,
-        # where the read port's transparency hands it to a corner that reads the same cell in
-        # that cycle; as corners are never adjacent in a line, only a frame one cell wide can
-        # bring two corners of a cell on consecutive pixels (across a line end), and that case
-        # waits a cycle. The emitter scans a finished bank word by word, sends the kept entries
-        # and clears the word behind it.
+        # being filled, and the band before it being emitted. A pixel reads its cell's word
+        # as it arrives; the word comes out of the memory `lat` clocks later (its own output
+        # register, for speed), is registered there with the writes the read missed
+        # forwarded, compared the next clock, merged the clock after and written the next. As
+        # corners are never adjacent in a line, only a frame one cell wide can bring two
+        # corners of a cell on consecutive pixels (across a line end), and that case waits a
+        # cycle; the corners of a cell two or more pixels ahead are forwarded. The emitter
+        # scans a finished bank word by word, sends the kept entries and clears the word
+        # behind it.
         m = Module()
         cell, k_max, cols = self._cell, self._per_cell, self.columns
         entry = self._entry
         word = data.ArrayLayout(entry, k_max)
         banks = []
         for b in range(2):
-            mem = Memory(shape=word, depth=cols, init=[])
-            m.submodules[f"bank{b}"] = mem
-            wr = mem.write_port()
-            banks.append((wr, mem.read_port(transparent_for=(wr,))))
+            m.submodules[f"bank{b}"] = mem = self._line_memory(word, cols)
+            banks.append(mem)
+        lat = banks[0].latency
+        # Stages after the pixel is taken: the read's `lat`, the forwarded word's register,
+        # the comparison, the merge; the last one writes.
+        write_stage = lat + 3
 
         # Position of the incoming pixel.
         lx = Signal(range(cell))
@@ -116,16 +126,25 @@ class GridSelection(wiring.Component):
         band_y = Signal(COORD)
         bank = Signal()
 
-        # Fill pipeline: F1 (the word is read), F2 (compared, merged and written).
+        # Fill pipeline: f[j] is the pixel j clocks after it was taken.
         f_layout = data.StructLayout({
             "valid": 1, "cand": 1, "bypass": 1, "band_end": 1, "eof": 1, "bank": 1,
             "col": range(cols), "x": COORD, "y": COORD, "band_y": COORD, "entry": entry})
-        f1 = Signal(f_layout)
-        f2 = Signal(f_layout)
-        f2_old = Signal(word)
-        f2_gt = Signal(k_max)
+        f = [None] + [Signal(f_layout, name=f"f{j}") for j in range(1, write_stage + 1)]
+        fm, fw = f[write_stage - 1], f[write_stage]
+        old = Signal(word)                          # the cell's word, forwarded, at lat + 1
+        fm_old = Signal(word)                       # and at the merge
+        fm_gt = Signal(k_max)                       # the comparisons, at the merge
+        fw_word = Signal(word)                      # the merged word, at the write stage
+        fw_write = Signal()                         # and whether it changed
+        # The words written in the last `lat` clocks (newest first), which a read may have
+        # missed, and the pixels of all but the oldest.
+        hist_word = [Signal(word, name=f"hist_word{i}") for i in range(1, lat + 1)]
+        hist = [Signal(f_layout, name=f"hist{i}") for i in range(1, lat)]
 
-        # Emitter state, per bank.
+        # Emitter state, per bank. A bank is claimed as its last pixel is taken, full once it
+        # has been written, free again when emitted.
+        claimed = Signal(2)
         full = Signal(2)
         last = Signal(2)
         bank_y = [Signal(COORD, name=f"bank_y{b}") for b in range(2)]
@@ -136,35 +155,41 @@ class GridSelection(wiring.Component):
         last_y = [Signal(COORD, name=f"last_y{b}") for b in range(2)]
 
         out_free = ~self.o.valid | self.o.ready
-        stall = f2.valid & f2.bypass & ~out_free
+        stall = fw.valid & fw.bypass & ~out_free
         hazard = Signal()
         advance = ~stall
         p = self.i.payload
-        m.d.comb += self.i.ready.eq(advance & ~hazard & ~full.bit_select(bank, 1))
+        m.d.comb += self.i.ready.eq(advance & ~hazard & ~claimed.bit_select(bank, 1))
         take = self.i.valid & self.i.ready
 
-        # F0: take the pixel, issue the read of its cell.
+        # Taking the pixel, and the read of its cell.
         band_end = p.eol & ((ly == cell - 1) | p.eof)
         corner = p.value.mask
+        taken = Signal(f_layout)
+        m.d.comb += [
+            taken.valid.eq(take),
+            taken.cand.eq(corner & ~self.all_maxima),
+            taken.bypass.eq(corner & self.all_maxima),
+            taken.band_end.eq(band_end),
+            taken.eof.eq(p.eof),
+            taken.bank.eq(bank),
+            taken.col.eq(col),
+            taken.x.eq(x),
+            taken.y.eq(y),
+            taken.band_y.eq(band_y),
+            taken.entry.score.eq(p.value.score),
+            taken.entry.lx.eq(lx),
+            taken.entry.ly.eq(ly),
+        ]
+        if self._offsets:
+            m.d.comb += [taken.entry.dx.eq(p.value.dx), taken.entry.dy.eq(p.value.dy)]
+        f[0] = taken
         with m.If(advance):
-            m.d.sync += [
-                f1.valid.eq(take),
-                f1.cand.eq(corner & ~self.all_maxima),
-                f1.bypass.eq(corner & self.all_maxima),
-                f1.band_end.eq(band_end),
-                f1.eof.eq(p.eof),
-                f1.bank.eq(bank),
-                f1.col.eq(col),
-                f1.x.eq(x),
-                f1.y.eq(y),
-                f1.band_y.eq(band_y),
-                f1.entry.score.eq(p.value.score),
-                f1.entry.lx.eq(lx),
-                f1.entry.ly.eq(ly),
-            ]
-            if self._offsets:
-                m.d.sync += [f1.entry.dx.eq(p.value.dx), f1.entry.dy.eq(p.value.dy)]
+            for j in range(1, write_stage + 1):
+                m.d.sync += f[j].eq(f[j - 1])
         m.d.sync += hazard.eq(take & corner & ~self.all_maxima & p.eol & (col == 0) & ~band_end)
+        with m.If(take & band_end & (~self.all_maxima | p.eof)):
+            m.d.sync += claimed.bit_select(bank, 1).eq(1)
         with m.If(take):
             m.d.sync += [lx.eq(Mux(lx == cell - 1, 0, lx + 1)), x.eq(x + 1)]
             with m.If(lx == cell - 1):
@@ -177,32 +202,52 @@ class GridSelection(wiring.Component):
             with m.If(p.eof):
                 m.d.sync += [y.eq(0), band_y.eq(0)]
 
-        # F1: compare with the cell's kept entries (sorted, strongest first; empty ones have
-        # score 0, below every corner).
-        read_word = Signal(word)
-        m.d.comb += read_word.eq(Mux(f1.bank, banks[1][1].data, banks[0][1].data))
-        with m.If(advance):
-            m.d.sync += [f2.eq(f1), f2_old.eq(read_word)]
-            for k in range(k_max):
-                m.d.sync += f2_gt[k].eq(f1.entry.score > read_word[k].score)
-
-        # F2: merge the new corner in at the first place it beats, shifting the rest down.
+        # The merge: the new corner goes in at the first place it beats, shifting the rest
+        # down (entries are sorted, strongest first; empty ones have score 0, below every
+        # corner).
         merged = Signal(word)
         for k in range(k_max):
-            shifted = f2_old[k - 1] if k else f2.entry
-            after_new = f2_gt[k - 1] if k else 0
-            m.d.comb += merged[k].eq(Mux(f2_gt[k], Mux(after_new, shifted, f2.entry),
-                                         f2_old[k]))
-        write_fill = f2.valid & f2.cand & f2_gt[k_max - 1]
-        with m.If(f2.valid & f2.band_end & advance):
-            with m.If(~self.all_maxima | f2.eof):
-                m.d.sync += full.bit_select(f2.bank, 1).eq(1)
-            m.d.sync += last.bit_select(f2.bank, 1).eq(f2.eof)
+            shifted = fm_old[k - 1] if k else fm.entry
+            after_new = fm_gt[k - 1] if k else 0
+            m.d.comb += merged[k].eq(Mux(fm_gt[k], Mux(after_new, shifted, fm.entry),
+                                         fm_old[k]))
+
+        # Forwarding. The read issued when a pixel was taken misses the writes of that clock
+        # and the `lat` after it, and the one the corner two ahead will make: those of the
+        # corners 2 to lat + 3 pixels ahead (the one just ahead is never of the same cell).
+        # When the word comes out, the corner 2 ahead is merging, the one 3 ahead writing and
+        # the others in the history; whether each is of the same cell is worked out a clock
+        # before, into `same`.
+        ahead = [f[lat + 1], fm, fw, *hist]
+        words = [merged, fw_word, *hist_word]
+        same = Signal(len(ahead))
+        here = f[lat - 1]
+        with m.If(advance):
+            for d, other in enumerate(ahead):
+                m.d.sync += same[d].eq(other.valid & other.cand & (other.bank == here.bank)
+                                       & (other.col == here.col))
+        read_word = Signal(word)
+        m.d.comb += read_word.eq(Mux(f[lat].bank, banks[1].r_data, banks[0].r_data))
+        forwarded = read_word
+        for d in reversed(range(len(ahead))):
+            forwarded = Mux(same[d], words[d], forwarded)
+        with m.If(advance):
+            m.d.sync += [old.eq(forwarded), fm_old.eq(old), fw_word.eq(merged),
+                         fw_write.eq(fm.valid & fm.cand & fm_gt[k_max - 1])]
+            for k in range(k_max):
+                m.d.sync += fm_gt[k].eq(f[lat + 1].entry.score > old[k].score)
+            m.d.sync += [word_.eq(newer) for word_, newer in zip(hist_word, [fw_word, *hist_word])]
+            m.d.sync += [pixel.eq(newer) for pixel, newer in zip(hist, [fw, *hist])]
+
+        with m.If(fw.valid & fw.band_end & advance):
+            with m.If(~self.all_maxima | fw.eof):
+                m.d.sync += full.bit_select(fw.bank, 1).eq(1)
+            m.d.sync += last.bit_select(fw.bank, 1).eq(fw.eof)
             for b in range(2):
-                with m.If(f2.bank == b):
-                    m.d.sync += [bank_y[b].eq(f2.band_y),
-                                 bank_cols[b].eq(Mux(self.all_maxima, 0, f2.col + 1)),
-                                 last_x[b].eq(f2.x), last_y[b].eq(f2.y)]
+                with m.If(fw.bank == b):
+                    m.d.sync += [bank_y[b].eq(fw.band_y),
+                                 bank_cols[b].eq(Mux(self.all_maxima, 0, fw.col + 1)),
+                                 last_x[b].eq(fw.x), last_y[b].eq(fw.y)]
 
         # Emitter.
         e_bank = Signal()
@@ -216,7 +261,6 @@ class GridSelection(wiring.Component):
         cur_y = Mux(e_bank, bank_y[1], bank_y[0])
         cur_cols = Mux(e_bank, bank_cols[1], bank_cols[0])
         cur_last = last.bit_select(e_bank, 1)
-        e_read = Signal()
         e_clear = Signal()
 
         with m.FSM():
@@ -227,15 +271,19 @@ class GridSelection(wiring.Component):
                 with m.Elif(full.bit_select(~e_bank, 1)):
                     m.d.sync += [e_bank.eq(~e_bank), e_col.eq(0), e_x.eq(0)]
                     m.next = "SCAN"
+            # The emitter reads its bank at e_col on every clock; the word comes `lat` clocks
+            # after SCAN.
             with m.State("SCAN"):
                 with m.If(e_col == cur_cols):
                     m.next = "CLOSE_OR_DONE"
                 with m.Else():
-                    m.d.comb += e_read.eq(1)
-                    m.next = "LATCH"
+                    m.next = "WAIT1" if lat > 1 else "LATCH"
+            for k in range(1, lat):
+                with m.State(f"WAIT{k}"):
+                    m.next = f"WAIT{k + 1}" if k + 1 < lat else "LATCH"
             with m.State("LATCH"):
                 m.d.comb += e_clear.eq(1)
-                m.d.sync += [e_word.eq(Mux(e_bank, banks[1][1].data, banks[0][1].data)),
+                m.d.sync += [e_word.eq(Mux(e_bank, banks[1].r_data, banks[0].r_data)),
                              e_k.eq(0)]
                 m.next = "EMIT"
             with m.State("EMIT"):
@@ -267,41 +315,42 @@ class GridSelection(wiring.Component):
                         e_record.eof.eq(1),
                     ]
                     with m.If(e_taken):
-                        m.d.sync += full.bit_select(e_bank, 1).eq(0)
-                        m.d.sync += e_bank.eq(~e_bank)
+                        m.d.sync += [full.bit_select(e_bank, 1).eq(0),
+                                     claimed.bit_select(e_bank, 1).eq(0), e_bank.eq(~e_bank)]
                         m.next = "IDLE"
                 with m.Else():
-                    m.d.sync += [full.bit_select(e_bank, 1).eq(0), e_bank.eq(~e_bank)]
+                    m.d.sync += [full.bit_select(e_bank, 1).eq(0),
+                                 claimed.bit_select(e_bank, 1).eq(0), e_bank.eq(~e_bank)]
                     m.next = "IDLE"
 
         # Memory ports: the emitter owns the bank it is emitting, the fill path the other.
         emitting = Signal()
         m.d.comb += emitting.eq(full.bit_select(e_bank, 1))
-        for b, (wr, rd) in enumerate(banks):
+        for b, mem in enumerate(banks):
             mine = emitting & (e_bank == b)
             with m.If(mine):
-                m.d.comb += [rd.addr.eq(e_col), rd.en.eq(e_read),
-                             wr.addr.eq(e_col), wr.en.eq(e_clear), wr.data.eq(0)]
+                m.d.comb += [mem.r_addr.eq(e_col), mem.en.eq(1),
+                             mem.w_addr.eq(e_col), mem.we.eq(e_clear), mem.w_data.eq(0)]
             with m.Else():
-                m.d.comb += [rd.addr.eq(col), rd.en.eq(advance),
-                             wr.addr.eq(f2.col), wr.data.eq(merged),
-                             wr.en.eq(write_fill & (f2.bank == b))]
+                m.d.comb += [mem.r_addr.eq(col), mem.en.eq(advance),
+                             mem.w_addr.eq(fw.col), mem.w_data.eq(fw_word),
+                             mem.we.eq(fw_write & (fw.bank == b))]
 
         # Output register: a corner passing straight through, else the emitter's record.
-        bypass = f2.valid & f2.bypass
+        bypass = fw.valid & fw.bypass
         with m.If(out_free):
             m.d.sync += self.o.valid.eq(bypass | e_offer)
             with m.If(bypass):
                 m.d.sync += [
-                    self.o.payload.x.eq(f2.x),
-                    self.o.payload.y.eq(f2.y),
-                    self.o.payload.score.eq(f2.entry.score),
+                    self.o.payload.x.eq(fw.x),
+                    self.o.payload.y.eq(fw.y),
+                    self.o.payload.score.eq(fw.entry.score),
                     self.o.payload.corner.eq(1),
                     self.o.payload.eof.eq(0),
                 ]
                 if self._offsets:
-                    m.d.sync += [self.o.payload.dx.eq(f2.entry.dx),
-                                 self.o.payload.dy.eq(f2.entry.dy)]
+                    m.d.sync += [self.o.payload.dx.eq(fw.entry.dx),
+                                 self.o.payload.dy.eq(fw.entry.dy)]
                 else:
                     m.d.sync += [self.o.payload.dx.eq(0), self.o.payload.dy.eq(0)]
             with m.Else():

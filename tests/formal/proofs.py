@@ -123,6 +123,10 @@ PROOFS = [
     Proof("grid selection (2×2 cells)", "rules",
           lambda: SelectionRules(input_layout=_MASKED, max_width=3, cell=2, per_cell=1,
                                  sizes=[(2, 2), (1, 1), (3, 1)]), "bmc", 16),
+    # As the ULX3S builds it: memories of latency 2 (a block RAM's output register).
+    Proof("grid selection (2×2 cells, latency-2 memory)", "rules",
+          lambda: SelectionRules(input_layout=_MASKED, max_width=3, cell=2, per_cell=1,
+                                 sizes=[(2, 2), (1, 1), (3, 1)], latency=2), "bmc", 16),
     Proof("frame parser", "rules", ParserRules, "bmc", 30),
     Proof("frame parser", "returns", ParserReturns, "bmc", 40),
 ]

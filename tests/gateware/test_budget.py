@@ -1,16 +1,19 @@
+from functools import partial
+
 import numpy as np
 import pytest
 
 from harris_fpga import fixedpoint as fx, model
 from harris_fpga.gateware.budget import CornerBudget
+from harris_fpga.gateware.line_memory import LineMemory
 from tests.streams import run_unit, stream_get, stream_put
 
 
-def run(frames, stall=0.0, seed=0):
+def run(frames, stall=0.0, seed=0, latency=1):
     """Each frame: (request target, fallback threshold, corner scores). Returns the
     thresholds answered and the records passed on.
     """
-    dut = CornerBudget()
+    dut = CornerBudget(line_memory=partial(LineMemory, latency=latency))
     answers = []
     total = sum(len(scores) + 1 for _, _, scores in frames)
 
@@ -40,7 +43,8 @@ def expected(frames):
     return want
 
 
-def test_rule_against_model():
+@pytest.mark.parametrize("latency", [1, 2, 3])
+def test_rule_against_model(latency):
     rng = np.random.default_rng(2)
     big = 2 ** 31 - 1
     frames = [
@@ -54,7 +58,7 @@ def test_rule_against_model():
         (1, 0, np.full(5, 1)),
         (3, 0, []),
     ]
-    answers, passed = run(frames, stall=0.3)
+    answers, passed = run(frames, stall=0.3, latency=latency)
     assert answers == expected(frames)
     want = [(int(s), 1, 0) for _, _, scores in frames for s in list(scores) + [None]
             if s is not None]
@@ -62,11 +66,12 @@ def test_rule_against_model():
     assert got == want and sum(r.eof for r in passed) == len(frames)
 
 
+@pytest.mark.parametrize("latency", [1, 2, 3])
 @pytest.mark.parametrize("stall", [0.0, 0.5])
-def test_back_to_back_corners_of_one_bin_are_all_counted(stall):
+def test_back_to_back_corners_of_one_bin_are_all_counted(stall, latency):
     # Equal scores a clock apart: each reads the count its predecessor is writing.
     score = fx.hist_floor(100)
     frames = [(0, 0, np.full(70, score)), (70, 0, np.full(5, score)), (71, 0, [])]
-    answers, _ = run(frames, stall=stall, seed=4)
+    answers, _ = run(frames, stall=stall, seed=4, latency=latency)
     assert answers == expected(frames)
     assert answers[1] == score - 1 and answers[2] < score - 1

@@ -1,8 +1,11 @@
+from functools import partial
+
 import numpy as np
 import pytest
 from amaranth.lib import data
 
 from harris_fpga import HarrisConfig, fixedpoint as fx, model
+from harris_fpga.gateware.line_memory import LineMemory
 from harris_fpga.gateware.selection import GridSelection
 from tests.streams import frame_payloads, run_unit
 
@@ -25,9 +28,11 @@ def pixels(scores, threshold=0, seed=0):
     return frame_payloads(rows), records.reshape(-1, 5).astype(np.int64)
 
 
-def run(frames, *, cell, per_cell, all_maxima=False, threshold=0, stall=0.0, max_width=24):
+def run(frames, *, cell, per_cell, all_maxima=False, threshold=0, stall=0.0, max_width=24,
+        latency=1):
     """Several frames back to back; the records of each, and its closing record."""
-    dut = GridSelection(LAYOUT, max_width=max_width, cell=cell, per_cell=per_cell)
+    dut = GridSelection(LAYOUT, max_width=max_width, cell=cell, per_cell=per_cell,
+                        line_memory=partial(LineMemory, latency=latency))
     payloads, want = [], []
     config = HarrisConfig(cell=cell, per_cell=per_cell, all_maxima=all_maxima, subpixel=True)
     for k, scores in enumerate(frames):
@@ -57,10 +62,13 @@ def scores_of(shape, seed, lo=-50, hi=1000):
     return np.random.default_rng(seed).integers(lo, hi, shape)
 
 
+@pytest.mark.parametrize("latency", [1, 2, 3])
 @pytest.mark.parametrize("cell,per_cell", [(2, 1), (3, 2), (4, 3), (8, 4), (5, 16), (32, 2)])
-def test_against_model(cell, per_cell):
+def test_against_model(cell, per_cell, latency):
+    # A memory of longer latency (a block RAM with its output register) lengthens the fill
+    # path, whose forwarding must still hand each corner the writes of those ahead of it.
     frames = [scores_of((13, 19), 1), scores_of((7, 24), 2), scores_of((1, 5), 3)]
-    got, want = run(frames, cell=cell, per_cell=per_cell, stall=0.3)
+    got, want = run(frames, cell=cell, per_cell=per_cell, stall=0.3, latency=latency)
     for (records, closing), w, scores in zip(got, want, frames):
         np.testing.assert_array_equal(records, w)
         h, wd = scores.shape
@@ -81,24 +89,38 @@ def test_all_maxima_pass_in_raster_order_with_the_threshold():
     assert got[0][1][2] == 300 and len(want[0]) > 4
 
 
-def test_one_cell_wide_frame_with_corners_across_line_ends():
+@pytest.mark.parametrize("latency", [1, 2])
+def test_one_cell_wide_frame_with_corners_across_line_ends(latency):
     # Corners at the end of one line and the start of the next fall in the same cell only
     # when the frame is one cell wide.
     scores = np.array([[0, 0, 9], [8, 0, 0], [0, 0, 7], [6, 0, 0]])
-    got, want = run([scores, scores], cell=4, per_cell=3)
+    got, want = run([scores, scores], cell=4, per_cell=3, latency=latency)
     for (records, _), w in zip(got, want):
         np.testing.assert_array_equal(records, w)
     assert len(want[0]) == 3
 
 
-@pytest.mark.parametrize("name", ["narrow", "wide"])
-def test_bands_back_to_back_under_back_pressure(name):
-    # Dense corners and heavy output stalls make the emitter lag the fill path by a band.
-    shape = (16, 3) if name == "narrow" else (12, 24)
+@pytest.mark.parametrize("latency", [1, 2])
+@pytest.mark.parametrize("name", ["narrow", "wide", "column"])
+def test_bands_back_to_back_under_back_pressure(name, latency):
+    # Dense corners and heavy output stalls make the emitter lag the fill path by a band; a
+    # 1-pixel column has bands of two pixels, shorter than the fill path.
+    shape = {"narrow": (16, 3), "wide": (12, 24), "column": (9, 1)}[name]
     scores = np.indices(shape).sum(axis=0) % 2 * 5 + scores_of(shape, 9, 0, 3)
-    got, want = run([scores, scores[::-1]], cell=2, per_cell=2, stall=0.7)
+    got, want = run([scores, scores[::-1]], cell=2, per_cell=2, stall=0.7, latency=latency)
     for (records, _), w in zip(got, want):
         np.testing.assert_array_equal(records, w)
+
+
+@pytest.mark.parametrize("latency", [1, 2, 3])
+def test_bands_shorter_than_the_fill_path(latency):
+    # A 1-pixel column in 2-pixel cells: a band is two pixels, so, with no stall, a band's
+    # first pixel arrives before the band two ahead of it in the same bank has been written.
+    scores = np.array([[5], [0], [4], [0], [6], [0], [3], [0], [7]])
+    got, want = run([scores, scores], cell=2, per_cell=1, latency=latency)
+    for (records, _), w in zip(got, want):
+        np.testing.assert_array_equal(records, w)
+    assert len(want[0]) == 5
 
 
 @pytest.mark.parametrize("kwargs,match", [({"cell": 1}, "Cell size"),
