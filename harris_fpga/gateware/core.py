@@ -224,7 +224,10 @@ class HarrisDetector(wiring.Component):
         offered = pixel.valid & ~in_frame & ~ready & ~draining
         if cfg.budget_unit:
             # The budget answers once the frame before has passed it; the request carries
-            # the ports, latched so that they hold until it is taken.
+            # the ports, latched so that they hold until it is taken. The request goes as
+            # the frame's first pixel is offered, while the frame before may still be in the
+            # pipeline: what the stages read on every pixel (the threshold, all_maxima)
+            # changes at the answer, once that frame has left them.
             asked = Signal()
             m.d.comb += budget.next.ready.eq(1)
             with m.If(offered & ~asked & ~budget.request.valid):
@@ -233,12 +236,12 @@ class HarrisDetector(wiring.Component):
                     budget.request.payload.target.eq(self.budget),
                     budget.request.payload.threshold.eq(self.threshold),
                 ]
-                if cfg.cell is not None:
-                    m.d.sync += all_maxima.eq(self.all_maxima)
             with m.If(budget.request.valid & budget.request.ready):
                 m.d.sync += [budget.request.valid.eq(0), asked.eq(1)]
             with m.If(budget.next.valid):
                 m.d.sync += [threshold.eq(budget.next.payload), ready.eq(1), asked.eq(0)]
+                if cfg.cell is not None:
+                    m.d.sync += all_maxima.eq(self.all_maxima)
         else:
             with m.If(offered):
                 m.d.sync += [threshold.eq(self.threshold), ready.eq(1)]

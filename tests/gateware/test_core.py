@@ -147,12 +147,13 @@ FRONT = HarrisConfig(max_width=32, gaussian=3, cell=8, per_cell=3, subpixel=True
                      budget_unit=True)
 
 
-def run_frames(frames, *, stall=0.0, seed=0, config=FRONT):
+def run_frames(frames, *, stall=0.0, seed=0, config=FRONT, cycle_limit=None, **detector):
     """Frames back to back through the detector, each with its run-time parameters on the
     ports from its first pixel; per frame the corner records (N×5) and the closing record's
-    threshold, and the cycles at which the taps came out.
+    threshold, and the cycles at which the taps came out. With ``cycle_limit`` the run stops
+    there, closed or not: a design that stops cannot hang the test.
     """
-    dut = HarrisDetector(config, taps=True)
+    dut = HarrisDetector(config, taps=True, **detector)
     rng = random.Random(seed)
     got, taps = [], []
 
@@ -193,12 +194,16 @@ def run_frames(frames, *, stall=0.0, seed=0, config=FRONT):
     sim.add_testbench(producer, background=True)
     sim.add_testbench(pixels, background=True)
     sim.add_testbench(consumer)
-    sim.run()
+    if cycle_limit is not None:
+        sim.run_until(cycle_limit * 1e-8)
+    else:
+        sim.run()
     return got, taps
 
 
 def assert_front_exact(frames, **kwargs):
     got, _ = run_frames(frames, **kwargs)
+    assert len(got) == len(frames), f"{len(got)} of {len(frames)} frames closed"
     for (records, threshold), want in zip(got, harris_sequence(frames)):
         np.testing.assert_array_equal(records, want["corners"])
         assert threshold == want["threshold"]
@@ -233,6 +238,20 @@ def test_front_end_two_frames_back_to_back_with_a_budget_change():
     got = assert_front_exact(frames, stall=0.2, seed=8)
     thresholds = [t for _, t in got]
     assert thresholds[0] == 0 and len(set(thresholds)) > 2
+
+
+@pytest.mark.parametrize("latency", [1, 2])
+def test_front_end_all_maxima_waits_for_the_frame_before_to_leave(latency):
+    # With the budget a frame asks for its threshold as its first pixel is offered, while the
+    # frame before is still lines deep in the pipeline. Had the grid selection seen the new
+    # all_maxima then, the frame before would lose the corners of its last bands, or keep a
+    # band claimed that never fills, and the detector would stop.
+    a, b = crop("astronaut", 16, 24), crop("coffee", 12, 24)
+    frames = [(a, FRONT.at(budget=20)), (b, FRONT.at(budget=20, all_maxima=True)),
+              (a, FRONT.at(budget=20)), (b, FRONT.at(budget=8, all_maxima=True)),
+              (b, FRONT.at(budget=8))]
+    assert_front_exact(frames, cycle_limit=6000,          # about 3 300 when it works
+                       line_memory=partial(LineMemory, latency=latency))
 
 
 def test_front_end_keeps_one_pixel_per_clock_on_the_checkerboard():
