@@ -192,9 +192,16 @@ class HarrisDetector(wiring.Component):
         else:
             m.submodules.corner_stream = cs = CornerStream(thr.output_layout)
         out = cs.o
+        if cfg.cell is not None:
+            # The selection holds the pipeline back from its output's ready (rule 4): a skid
+            # buffer makes that ready a flip-flop, rather than logic through the budget and
+            # beyond.
+            m.submodules.selection_skid = corner_skid = SkidBuffer(Corner)
+            wiring.connect(m, out, corner_skid.i)
+            out = corner_skid.o
         if cfg.budget_unit:
             m.submodules.budget = budget = CornerBudget(line_memory=self._line_memory)
-            wiring.connect(m, cs.o, budget.i)
+            wiring.connect(m, out, budget.i)
             out = budget.o
         wiring.connect(m, wiring.flipped(self.corners), out)
 
