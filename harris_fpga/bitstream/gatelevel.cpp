@@ -66,17 +66,9 @@ int main(int argc, char** argv) {
 
     auto context = std::make_unique<VerilatedContext>();
     auto top = std::make_unique<Vnetlist>(context.get());
-    auto tick = [&] {
-        top->clk = 0;
-        top->eval();
-        top->clk = 1;
-        top->eval();
-    };
     top->i_valid = 0;
     top->corners_ready = 0;
-    top->rst = 1;
-    for (int i = 0; i < 4; ++i) tick();
-    top->rst = 0;
+    drive::reset(*top);
 
     // The longest silence of a healthy design is its drain after a frame, a few lines.
     const uint64_t idle_limit = 64 * (widest + 64);

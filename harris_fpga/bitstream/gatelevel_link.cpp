@@ -66,16 +66,8 @@ int main(int argc, char** argv) {
 
     auto context = std::make_unique<VerilatedContext>();
     auto top = std::make_unique<Vnetlist>(context.get());
-    auto tick = [&] {
-        top->clk = 0;
-        top->eval();
-        top->clk = 1;
-        top->eval();
-    };
     top->rx = 1;
-    top->rst = 1;
-    for (int i = 0; i < 4; ++i) tick();
-    top->rst = 0;
+    drive::reset(*top);
 
     const uint64_t lead = 4 * divisor, end_of_send = lead + 10 * divisor * sent.size();
     uint64_t cycle = 0, quiet = 0;
@@ -91,7 +83,7 @@ int main(int argc, char** argv) {
             return 3;
         }
         top->rx = cycle < lead ? 1 : rx_level(sent, divisor, cycle - lead);
-        tick();
+        drive::tick(*top);
         ++cycle;
         const int tx = top->tx;
         if (countdown == 0) {

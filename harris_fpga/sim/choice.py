@@ -1,8 +1,10 @@
 """Which engine a run uses when none is named, and what Amaranth's simulator would cost.
 
 Amaranth's simulator is the reference engine, so it runs wherever it finishes in about a
-minute (the bundled 320×240 photo included); larger frames, which would take it hours, go to
-Verilator, which compiles the design once and then runs millions of cycles per second.
+minute and a half: crops and thumbnails. Larger frames go to Verilator, which compiles the
+design once (about half a minute, then cached) and runs millions of cycles per second: the
+bundled 320×240 photo, five minutes in Amaranth's simulator, takes it under a minute from
+scratch, and a phone photo, hours in Amaranth's simulator, about one.
 """
 
 import shutil
@@ -10,12 +12,15 @@ import shutil
 __all__ = ["PYSIM_CYCLES_PER_S", "PYSIM_BUDGET_S", "expected_cycles", "pysim_seconds",
            "choose_backend", "duration"]
 
-#: Amaranth's simulator on the 3×3 design, as the benchmark measured it on a quiet 2-core
-#: machine (1,452 cycles/s, elaboration included); the 5×5 design is about a fifth slower.
-PYSIM_CYCLES_PER_S = 1400
+#: Amaranth's simulator in this command on its default design (3×3 window, the grid
+#: selection, sub-pixel and budget units), as measured on an idle 2-core machine: the bundled
+#: photo's 77,910 cycles in 319 s, elaboration and the golden model and scikit-image's
+#: corners computed beside it included.
+PYSIM_CYCLES_PER_S = 244
+#: The 5×5 window is about a fifth slower.
 _GAUSSIAN_5_SLOWDOWN = 1.2
-#: The grid selection, sub-pixel and budget units together: 594 against 470 cycles per CPU
-#: second on a 320-pixel-wide design, measured side by side.
+#: Without the grid selection, sub-pixel and budget units the design is faster: 594 against
+#: 470 cycles per CPU second on a 320-pixel-wide design, measured side by side.
 _FRONT_END_SLOWDOWN = 1.26
 
 #: Longest estimated run for which Amaranth's simulator is chosen by default.
@@ -32,8 +37,8 @@ def expected_cycles(pixels, stall):
 def pysim_seconds(pixels, config, stall):
     """Estimated seconds of Amaranth's simulator on a frame of ``pixels`` pixels."""
     rate = PYSIM_CYCLES_PER_S / (_GAUSSIAN_5_SLOWDOWN if config.gaussian == 5 else 1)
-    if config.cell is not None or config.subpixel or config.budget_unit:
-        rate /= _FRONT_END_SLOWDOWN
+    if config.cell is None and not config.subpixel and not config.budget_unit:
+        rate *= _FRONT_END_SLOWDOWN
     return expected_cycles(pixels, stall) / rate
 
 

@@ -458,9 +458,11 @@ def _run(args):
         reference_job.cancel()
         priming.cancel()
 
+    compiled = (f", {timings['compile_s']:.1f} s of it compiling the model"
+                if timings["compile_s"] >= 0.5 else "")
     print(f"{len(result.corners)} corners, {_mode(config, primed=bool(design.budget))}; "
           f"{result.cycles} cycles, {result.cycles_per_pixel:.3f} cycles/pixel; {wall_s:.2f} s "
-          f"({width * height / wall_s:,.0f} pixels/s)")
+          f"({width * height / wall_s:,.0f} pixels/s){compiled}")
     print(f"scikit-image agreement ({reference['ours']} strongest against "
           f"{reference['n']}, {TOLERANCE} px): precision {reference['precision']:.3f}, "
           f"recall {reference['recall']:.3f}, F1 {reference['f1']:.3f}")

@@ -1,7 +1,8 @@
 // The input side of the C++ harnesses, the Verilator one (harris_fpga/sim/harness.cpp) and the
-// gate-level ones (harris_fpga/bitstream/gatelevel.cpp, and for its argument parsing
-// gatelevel_link.cpp): argument parsing, the seeded stall draws and the pixel offer, so that
-// they drive the detector exactly as Amaranth's simulator does. PIXEL_EOL_BIT and
+// gate-level ones (harris_fpga/bitstream/gatelevel.cpp, and for its argument parsing, clock
+// and reset gatelevel_link.cpp): argument parsing, the seeded stall draws and the pixel offer,
+// so that they drive the detector exactly as Amaranth's simulator does; the gate-level
+// netlists' clock tick and reset. PIXEL_EOL_BIT and
 // PIXEL_EOF_BIT come from the Python layouts as -D definitions.
 
 #pragma once
@@ -61,6 +62,23 @@ void offer_pixel(Top& top, bool& offered, uint64_t next, const std::vector<uint8
         }
     }
     top.i_valid = offered;
+}
+
+// One clock cycle of a netlist clocked by `clk`: low, evaluate, high, evaluate.
+template <typename Top>
+void tick(Top& top) {
+    top.clk = 0;
+    top.eval();
+    top.clk = 1;
+    top.eval();
+}
+
+// Four cycles with `rst` high, then `rst` low: the synchronous reset of a gate-level netlist.
+template <typename Top>
+void reset(Top& top) {
+    top.rst = 1;
+    for (int i = 0; i < 4; ++i) tick(top);
+    top.rst = 0;
 }
 
 }  // namespace drive

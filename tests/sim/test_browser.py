@@ -125,8 +125,10 @@ def drawn(colours, colourful):
 
     The "Loading Application Bundle…" page is a flat background with a line of text, a few
     hundred colours and nothing saturated; panels still waiting for their images are grey.
+    With every panel drawn, about 14 % of the grid is saturated (the gray, gradient and score
+    panels are mostly pale), so 8 % means several false-colour panels are showing.
     """
-    return colours > 3000 and colourful > 0.15
+    return colours > 3000 and colourful > 0.08
 
 
 def capture_dashboard(browser, url, *, timeout=TIMEOUT_S):

@@ -137,14 +137,18 @@ def test_corner_peaks_is_scikit_images(num_peaks):
 
 
 def test_backend_choice():
-    config = HarrisConfig(max_width=4000)
-    assert choose_backend(320 * 240, config)[0] == "pysim"        # the bundled photo
-    assert choose_backend(320 * 240, replace(FRONT_END, max_width=320))[0] == "pysim"
-    backend, reason = choose_backend(4000 * 3000, config)
-    assert backend == "verilator" and "2.4 h" in reason
+    config = replace(FRONT_END, max_width=320)                      # the main command's
+    assert choose_backend(64 * 48, config)[0] == "pysim"           # a crop
+    backend, reason = choose_backend(320 * 240, config)            # the bundled photo
+    assert backend == "verilator" and "about 5 min for 76,800 pixels" in reason
+    backend, reason = choose_backend(4000 * 3000, replace(config, max_width=4000))
+    assert backend == "verilator" and "13.7 h" in reason
     assert choose_backend(4000 * 3000, config, vcd=True)[0] == "pysim"
-    assert pysim_seconds(320 * 240, config, 0.0) <= PYSIM_BUDGET_S < pysim_seconds(
-        320 * 240, config, 0.3)
+    # The budget holds the crops a test or a first look would run, stalls included.
+    assert pysim_seconds(64 * 48, config, 0.3) <= PYSIM_BUDGET_S < pysim_seconds(
+        200 * 150, config, 0.0)
+    base = HarrisConfig(max_width=320)
+    assert pysim_seconds(320 * 240, base, 0.0) < pysim_seconds(320 * 240, config, 0.0)
 
 
 def test_backend_choice_without_a_compiler(monkeypatch):
