@@ -22,3 +22,34 @@ def model_cache(tmp_path_factory):
     patch.setenv("XDG_CACHE_HOME", str(base / "cache"))
     yield base / "cache"
     patch.undo()
+
+
+def _minutes(item):
+    """A test's expected minutes: ``@pytest.mark.slow(minutes=M)``, 1 for a plain ``slow``."""
+    marker = item.get_closest_marker("slow")
+    return 0 if marker is None else marker.kwargs.get("minutes", 1)
+
+
+def pytest_collection_modifyitems(items):
+    """Order the tests so that pytest-xdist's workers each start on a long one.
+
+    With ``--dist worksteal`` (pyproject.toml) the first of ``n`` workers is given the first
+    ``len // n`` tests, the next the next share, and so on; a worker that runs out takes half
+    of another's queue, but never the test it is running, nor the one next in line. So the
+    slow tests are dealt out longest first, each to the share with the fewest minutes so far,
+    at the front of its share; the others follow in their collection order.
+    """
+    workers = int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1"))
+    sizes, left = [], len(items)
+    for k in range(workers):
+        sizes.append(left // (workers - k))
+        left -= sizes[-1]
+    shares, load = [[] for _ in sizes], [0] * workers
+    for item in sorted((i for i in items if _minutes(i)), key=_minutes, reverse=True):
+        k = min((k for k in range(workers) if len(shares[k]) < sizes[k]), key=load.__getitem__)
+        shares[k].append(item)
+        load[k] += _minutes(item)
+    rest = iter(i for i in items if not _minutes(i))
+    for share, size in zip(shares, sizes):
+        share.extend(next(rest) for _ in range(size - len(share)))
+    items[:] = [item for share in shares for item in share]
