@@ -128,7 +128,7 @@ def test_pysim_options(tmp_path, capsys, monkeypatch):
                                 "--seed", 7, "--vcd", vcd, "--backend", "pysim",
                                 "--save-rrd", rrd], capsys)
     assert code == 0, stderr
-    assert "backend: pysim, as asked: about 1 s for 384 pixels" in stdout
+    assert "backend: pysim, as asked: about 3 s for 384 pixels" in stdout
     assert rrd.is_file() and sorted(os.listdir(out)) == sorted(OUTPUT_FILES)
     # A threshold alone turns the budget off.
     config = replace(FRONT_END, max_width=64, threshold=20000, budget=0)
