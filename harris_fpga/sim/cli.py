@@ -29,7 +29,7 @@ from ..image import ImageError, default_image_path, load_gray
 from ..outputs import OUTPUT_FILES, OutputDir, make_report, write_outputs
 from ..reference import PEAKS, TOLERANCE, agreement, skimage_corners, strongest
 from . import BACKENDS
-from .choice import choose_backend, duration, pysim_seconds
+from .choice import PYSIM_BUDGET_S, choose_backend, duration, pysim_seconds
 from .golden import BandChecker, primed_threshold, sample_stages
 from .stalls import MAX_SEED, MAX_STALL
 
@@ -255,7 +255,7 @@ def _backend(args, pixels, config):
         estimate = pysim_seconds(pixels, config, args.stall)
         return "pysim", (f"backend: pysim, as asked: about {duration(estimate)} for "
                          f"{pixels:,} pixels" + ("; --backend verilator takes seconds"
-                                                 if estimate > 90 else ""))
+                                                 if estimate > PYSIM_BUDGET_S else ""))
     return "verilator", "backend: verilator, as asked"
 
 
@@ -458,11 +458,13 @@ def _run(args):
         reference_job.cancel()
         priming.cancel()
 
-    compiled = (f", {timings['compile_s']:.1f} s of it compiling the model"
-                if timings["compile_s"] >= 0.5 else "")
+    # The pixel rate is the simulation's own; a first compile is said apart.
+    compile_s = timings["compile_s"]
+    rate = f"{width * height / max(wall_s - compile_s, 1e-9):,.0f} pixels/s"
     print(f"{len(result.corners)} corners, {_mode(config, primed=bool(design.budget))}; "
           f"{result.cycles} cycles, {result.cycles_per_pixel:.3f} cycles/pixel; {wall_s:.2f} s "
-          f"({width * height / wall_s:,.0f} pixels/s){compiled}")
+          + (f"({compile_s:.1f} s of it compiling the model, then {rate})"
+             if compile_s >= 0.5 else f"({rate})"))
     print(f"scikit-image agreement ({reference['ours']} strongest against "
           f"{reference['n']}, {TOLERANCE} px): precision {reference['precision']:.3f}, "
           f"recall {reference['recall']:.3f}, F1 {reference['f1']:.3f}")
