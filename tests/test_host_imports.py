@@ -8,6 +8,7 @@ import sys
 #: Every module a host program loads before it runs a simulation engine or builds a design.
 HOST_MODULES = (
     "harris_fpga",
+    "harris_fpga.cli_signals",
     "harris_fpga.config",
     "harris_fpga.widths",
     "harris_fpga.wire",
@@ -21,6 +22,7 @@ HOST_MODULES = (
     "harris_fpga.link.protocol",
     "harris_fpga.link.serial_host",
     "harris_fpga.link.__main__",
+    "harris_fpga.link.cli",
     "harris_fpga.sim",
     "harris_fpga.sim.__main__",
     "harris_fpga.sim.cli",

@@ -1,9 +1,11 @@
 import json
+import signal
 import socket
 import struct
 import subprocess
 import sys
 import threading
+import time
 
 import numpy as np
 import pytest
@@ -11,7 +13,7 @@ from PIL import Image
 from skimage import data
 
 from harris_fpga import HarrisConfig
-from harris_fpga.link.__main__ import main
+from harris_fpga.link.cli import main
 from harris_fpga.link.protocol import HEADER_SIZE, SYNC, crc16
 from harris_fpga.model import harris_sequence, primed_threshold
 from harris_fpga.outputs import read_corners_csv
@@ -204,9 +206,42 @@ def test_module_entry_point(tmp_path):
     assert "--port" in result.stdout and "--sim" in result.stdout
 
 
+def _interrupted(proc, out, tmp_path):
+    """Checks that ``proc``, sent a SIGINT, ended in the one line and left nothing behind."""
+    proc.send_signal(signal.SIGINT)
+    _out, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert err.splitlines()[-1] == "python -m harris_fpga.link: interrupted; nothing written"
+    assert "Traceback" not in err and err.count("interrupted") == 1
+    assert not out.exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["crop.png"]
+
+
+def _start(path, out):
+    # Ctrl-C as at a terminal, also where this runs as a background job, which ignores SIGINT.
+    return subprocess.Popen([sys.executable, "-m", "harris_fpga.link", "--sim", path, "--out",
+                             out], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+
+
+@pytest.mark.parametrize("delay", [0.5, 1.5])
+def test_ctrl_c_during_start_up_is_one_line(crop, tmp_path, delay):
+    _, path = crop
+    proc = _start(path, tmp_path / "out")
+    time.sleep(delay)
+    _interrupted(proc, tmp_path / "out", tmp_path)
+
+
+def test_ctrl_c_mid_simulation_is_one_line(crop, tmp_path):
+    _, path = crop
+    proc = _start(path, tmp_path / "out")
+    assert proc.stderr.readline().startswith("simulating the board bit by bit")
+    _interrupted(proc, tmp_path / "out", tmp_path)
+
+
 def test_defaults_are_the_front_end_of_the_main_command():
     from harris_fpga.config import FRONT_END
-    from harris_fpga.link.__main__ import _arguments
+    from harris_fpga.link.cli import _arguments
     args = _arguments().parse_args(["--sim", "image.png", "--out", "out"])
     assert (args.budget, args.cell, args.per_cell) == (
         FRONT_END.budget, FRONT_END.cell, FRONT_END.per_cell)

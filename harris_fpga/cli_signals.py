@@ -1,0 +1,52 @@
+"""A Ctrl-C while a command line's modules import: the command's one line and exit status 130.
+
+The command lines (``python -m harris_fpga.sim``, ``python -m harris_fpga.link``) take a second
+or two to import numpy, scikit-image and the rest, so their ``__main__`` modules import them
+through :func:`run_main`, which is all they hold.
+"""
+
+import os
+import signal
+import sys
+
+__all__ = ["run_main"]
+
+
+def run_main(prog, load):
+    """``load()``'s command line run, a Ctrl-C during ``load`` being one line and status 130.
+
+    Parameters
+    ----------
+    prog : str
+        The command's name, as its messages start.
+    load : callable
+        Imports the command's module and returns its ``main``, called with no arguments.
+
+    Returns
+    -------
+    int
+        ``main()``'s exit status.
+    """
+    interrupted = []
+
+    def on_interrupt(signum, frame):
+        interrupted.append(signum)
+        raise KeyboardInterrupt
+
+    # Noted as well as raised: a library whose C extension is cut short in its import (numpy)
+    # can report it as an ImportError instead. A SIGINT that was ignored stays ignored.
+    watching = signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    if watching:
+        signal.signal(signal.SIGINT, on_interrupt)
+    try:
+        main = load()
+        if watching:
+            signal.signal(signal.SIGINT, signal.default_int_handler)
+    except BaseException:
+        if not interrupted:
+            raise
+        print(f"{prog}: interrupted; nothing written", file=sys.stderr, flush=True)
+        # Exit at once: an import cut short can leave a library half set up, whose clean-up
+        # at shutdown would end the process by the signal instead of this status.
+        os._exit(130)
+    return main()

@@ -1,0 +1,286 @@
+"""``python -m harris_fpga.link``: detect corners on a board over its UART, or on a simulated one.
+
+    python -m harris_fpga.link --port /dev/ttyUSB1 IMAGE --out DIR
+    python -m harris_fpga.link --sim IMAGE --out DIR
+
+Writes ``corners.csv``, ``overlay.png`` and ``report.json`` into DIR, all or none. The corners
+are checked against the golden model run with the board's own parameters, which every frame's
+start record carries.
+
+With a budget, the first frame is sent with the threshold the budget would pick after seeing
+the image once (:func:`harris_fpga.model.primed_threshold`) and the budget off, so that its
+corners are those of the second frame of a still scene; later frames (``--frames``) carry the
+budget, and the board picks their thresholds itself.
+
+The defaults are those of :data:`harris_fpga.config.FRONT_END`, as for ``python -m
+harris_fpga.sim``; with ``--sim``, the simulated board has its units, as the ULX3S build does.
+"""
+
+import argparse
+import io
+import json
+import math
+import sys
+import time
+from fractions import Fraction
+
+import numpy as np
+import serial
+from tqdm import tqdm
+
+from ..config import FRONT_END, HarrisConfig
+from ..image import ImageError, load_gray
+from ..model import harris_sequence, primed_threshold
+from ..outputs import OutputDir, config_dict, corners_csv, overlay_image
+from .protocol import MAX_BUDGET, MAX_THRESHOLD, encode_frame, pixel_crc
+from .serial_host import LinkTimeout, SerialLink
+
+#: Files written into the output directory.
+OUTPUT_FILES = ("corners.csv", "overlay.png", "report.json")
+
+#: Amaranth's simulator on the whole board top (UART, parser, detector, serializer), in clock
+#: cycles per second as measured on a quiet 2-core machine, for the estimate printed up front.
+SIM_CYCLES_PER_S = 3000
+
+
+class _Parser(argparse.ArgumentParser):
+    """Errors are one line on stderr and exit code 2."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def _arguments():
+    parser = _Parser(prog="python -m harris_fpga.link",
+                     description="Send an image to the Harris detector over a UART (a board's, "
+                                 "or a simulated one) and save the corners it returns.")
+    where = parser.add_mutually_exclusive_group(required=True)
+    where.add_argument("--port", help="serial port of the board, e.g. /dev/ttyUSB1")
+    where.add_argument("--sim", action="store_true",
+                       help="simulate the board top, UART included, in Amaranth's simulator")
+    parser.add_argument("image", metavar="IMAGE", help="image file (any format Pillow reads)")
+    parser.add_argument("--out", required=True, metavar="DIR", help="output directory")
+    parser.add_argument("--threshold", type=int, default=0,
+                        help="corner threshold in score units; with a budget, where the budget "
+                             "starts (default 0)")
+    parser.add_argument("--budget", type=int, default=FRONT_END.budget,
+                        help="corners wanted per frame, on a board with the budget unit; 0 "
+                             "keeps --threshold (default %(default)s)")
+    parser.add_argument("--all-maxima", action="store_true",
+                        help="every local maximum above the threshold, not the grid selection")
+    parser.add_argument("--frames", type=int, default=1,
+                        help="send the image this many times, to measure the frame rate")
+    parser.add_argument("--baud", type=int, default=3_000_000,
+                        help="UART rate of the bitstream (default %(default)s)")
+    parser.add_argument("--timeout", type=float, default=5.0,
+                        help="seconds of silence from the board before giving up (default 5)")
+    parser.add_argument("--gaussian", type=int, choices=(3, 5), default=HarrisConfig.gaussian,
+                        help=f"with --sim: Gaussian window (default {HarrisConfig.gaussian})")
+    parser.add_argument("--max-width", type=int,
+                        help="with --sim: longest line the design holds (default: the image's)")
+    parser.add_argument("--cell", type=int, default=FRONT_END.cell,
+                        help="with --sim: grid cell side in pixels, 0 for no grid selection "
+                             "(default %(default)s)")
+    parser.add_argument("--per-cell", type=int, default=FRONT_END.per_cell,
+                        help="with --sim: corners each cell keeps (default %(default)s)")
+    return parser
+
+
+def _fail(parser, message, code=2):
+    print(f"{parser.prog}: error: {message}", file=sys.stderr)
+    return code
+
+
+def _frames(args, gray, design):
+    """The run-time parameters of every frame sent (see the module's docstring)."""
+    budget = args.budget if design.budget_unit else 0
+    first = design.at(threshold=args.threshold, budget=budget, all_maxima=args.all_maxima)
+    primed = first.at(threshold=primed_threshold(gray, first), budget=0)
+    return [primed] + [first] * (args.frames - 1)
+
+
+def _encode(gray, config):
+    return encode_frame(gray, config.threshold, config.budget, config.all_maxima)
+
+
+def _run_sim(args, gray):
+    from .simlink import SIM_BAUD, SIM_CLK_FREQ, SimulatedLink   # Amaranth only for --sim
+    cycles_per_byte = 10 * SIM_CLK_FREQ // SIM_BAUD              # 8N1 at two cycles per bit
+    _height, width = gray.shape
+    design = HarrisConfig(max_width=args.max_width or width, gaussian=args.gaussian,
+                          cell=args.cell or None, per_cell=args.per_cell,
+                          subpixel=FRONT_END.subpixel, budget_unit=FRONT_END.budget_unit)
+    if width > design.max_width:
+        raise ValueError(f"the image is {width} pixels wide; the design holds {design.max_width}")
+    configs = _frames(args, gray, design)
+    link = SimulatedLink(design)
+    frame_bytes = [_encode(gray, c) for c in configs]
+    total = sum(map(len, frame_bytes))
+    estimate = total * cycles_per_byte / SIM_CYCLES_PER_S
+    print(f"simulating the board bit by bit: about {_duration(estimate)} for {total:,} bytes "
+          f"(a 100×100 frame takes about a minute)", file=sys.stderr, flush=True)
+    progress = _progress(total)
+    try:
+        frames, cycles, received = link.run(frame_bytes, frames=args.frames,
+                                            progress=progress)
+    finally:
+        progress.close()
+    if len(frames) < args.frames:
+        raise LinkTimeout(f"the simulated board returned {len(frames)} of {args.frames} frames")
+    seconds = cycles / SIM_CLK_FREQ
+    details = dict(mode="sim", clock_hz=SIM_CLK_FREQ, baud=SIM_BAUD, cycles=cycles,
+                   bytes_received=len(received), wall_s=round(link.wall_s, 3))
+    return frames, configs, seconds, details
+
+
+def _duration(seconds):
+    return f"{seconds:.0f} s" if seconds < 90 else f"{seconds / 60:.0f} min"
+
+
+class _progress:
+    """Bytes sent: a bar on a terminal, a line per quarter in a log."""
+
+    def __init__(self, total):
+        self._total, self._next, self._started = total, 0.25, time.perf_counter()
+        self._bar = (tqdm(total=total, unit="B", unit_scale=True, desc="simulating",
+                          file=sys.stderr) if sys.stderr.isatty() else None)
+
+    def __call__(self, sent):
+        if self._bar is not None:
+            self._bar.update(sent - self._bar.n)
+            return
+        while sent >= self._next * self._total:
+            print(f"simulating: {self._next:.0%} of the bytes sent after "
+                  f"{time.perf_counter() - self._started:.0f} s", file=sys.stderr, flush=True)
+            self._next += 0.25
+
+    def close(self):
+        if self._bar is not None:
+            self._bar.close()
+
+
+def _board_config(start):
+    """The elaboration parameters a start record announces."""
+    return HarrisConfig(max_width=start.max_width, gaussian=start.gaussian,
+                        k=Fraction(start.k_num, 2 ** start.k_shift), cell=start.cell or None,
+                        per_cell=start.per_cell, subpixel=start.subpixel_bits > 0,
+                        budget_unit=bool(start.budget_unit))
+
+
+def _run_serial(args, gray):
+    _height, width = gray.shape
+    with SerialLink(args.port, baud=args.baud, timeout=args.timeout) as link:
+        # A 2×2 frame first: its start record says what the bitstream holds.
+        probe, _, _ = link.exchange(encode_frame(np.zeros((2, 2), np.uint8), 0))
+        if probe.start is None:
+            raise LinkTimeout("the board's first reply was damaged; try again")
+        if width > probe.start.max_width:
+            raise ValueError(f"the image is {width} pixels wide; the board holds "
+                             f"{probe.start.max_width}")
+        configs = _frames(args, gray, _board_config(probe.start))
+        frames, seconds, received = [], 0.0, 0
+        for config in configs:
+            frame, elapsed, count = link.exchange(_encode(gray, config))
+            frames.append(frame)
+            seconds += elapsed
+            received += count
+    details = dict(mode="serial", port=args.port, baud=args.baud, bytes_received=received)
+    return frames, configs, seconds, details
+
+
+def main(argv=None):
+    """Run the command line; returns the exit status: 0 when the corners are the golden
+    model's, 1 when not or when the board fails, 2 for bad input, 130 when interrupted (nothing
+    written).
+    """
+    try:
+        return _main(argv)
+    except KeyboardInterrupt:
+        print(f"{_arguments().prog}: interrupted; nothing written", file=sys.stderr)
+        return 130
+
+
+def _main(argv):
+    parser = _arguments()
+    args = parser.parse_args(argv)
+    if args.frames < 1:
+        return _fail(parser, f"--frames must be at least 1, not {args.frames}")
+    if not 0 <= args.threshold <= MAX_THRESHOLD:
+        return _fail(parser, f"--threshold must be in 0..{MAX_THRESHOLD}, not {args.threshold}")
+    if not 0 <= args.budget <= MAX_BUDGET:
+        return _fail(parser, f"--budget must be in 0..{MAX_BUDGET}, not {args.budget}")
+    if args.cell != 0 and not 2 <= args.cell <= 4096:
+        return _fail(parser, f"--cell must be 0 or in 2..4096, not {args.cell}")
+    if not 1 <= args.per_cell <= 16:
+        return _fail(parser, f"--per-cell must be in 1..16, not {args.per_cell}")
+    if args.max_width is not None and not 2 <= args.max_width <= 0xFFFF:
+        return _fail(parser, f"--max-width must be in 2..65535, not {args.max_width}")
+    if not (math.isfinite(args.timeout) and args.timeout > 0):
+        return _fail(parser, f"--timeout must be a positive number of seconds, not {args.timeout}")
+    out = OutputDir(args.out, names=OUTPUT_FILES)
+    try:
+        out.check()
+    except ValueError as e:
+        return _fail(parser, f"--out {e}")
+    try:
+        gray = load_gray(args.image)
+    except ImageError as e:
+        return _fail(parser, str(e))
+    height, width = gray.shape
+    if width > 0xFFFF or height > 0xFFFF:
+        return _fail(parser, f"{args.image}: {width}×{height} is larger than a frame can be")
+    try:
+        if args.sim:
+            frames, configs, seconds, details = _run_sim(args, gray)
+        else:
+            frames, configs, seconds, details = _run_serial(args, gray)
+    except ValueError as e:
+        return _fail(parser, str(e))
+    except serial.SerialException as e:
+        return _fail(parser, f"cannot use {args.port}: {e}")
+    except LinkTimeout as e:
+        return _fail(parser, str(e), code=1)
+
+    expected_crc = pixel_crc(gray)
+    for n, frame in enumerate(frames):
+        problems = frame.problems(expected_crc)
+        if problems:
+            return _fail(parser, f"frame {n + 1} came back bad: {'; '.join(problems)}", code=1)
+
+    # The model runs the board's own design on the frames as sent; the first frame the board
+    # took after the probe (or reset) used its header's threshold, as the model's first does.
+    design = _board_config(frames[-1].start)
+    sent = [design.at(threshold=c.threshold, budget=c.budget, all_maxima=c.all_maxima)
+            for c in configs]
+    model = harris_sequence([(gray, c) for c in sent])
+    corners = frames[-1].corners
+    bit_exact = all(np.array_equal(f.corners, m["corners"]) and f.threshold == m["threshold"]
+                    for f, m in zip(frames, model))
+    report = dict(
+        width=width, height=height,
+        config=config_dict(sent[-1]),
+        corners=int(len(corners)),
+        thresholds=[int(f.threshold) for f in frames],
+        frames=len(frames),
+        seconds=round(seconds, 6),
+        frame_rate_fps=round(len(frames) / seconds, 3),
+        bit_exact=bool(bit_exact),
+        link=details,
+    )
+    buffer = io.BytesIO()
+    overlay_image(gray, corners).save(buffer, format="PNG")
+    try:
+        with out:
+            for name, data in (("corners.csv", corners_csv(corners)),
+                               ("overlay.png", buffer.getvalue()),
+                               ("report.json", (json.dumps(report, indent=2) + "\n").encode())):
+                with open(out.file(name), "wb") as f:
+                    f.write(data)
+    except (OSError, ValueError) as e:
+        return _fail(parser, f"cannot write to {args.out}: {e.strerror or e}")
+    print(f"{len(corners)} corners in a {width}×{height} frame, "
+          f"{report['frame_rate_fps']:g} frames/s over the link"
+          f"{' (simulated time)' if args.sim else ''}; "
+          f"{'identical to' if report['bit_exact'] else 'DIFFERENT from'} the golden model; "
+          f"written to {args.out}")
+    return 0 if report["bit_exact"] else 1
