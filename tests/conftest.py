@@ -25,9 +25,22 @@ def model_cache(tmp_path_factory):
 
 
 def _minutes(item):
-    """A test's expected minutes: ``@pytest.mark.slow(minutes=M)``, 1 for a plain ``slow``."""
+    """A test's expected minutes: ``@pytest.mark.slow(minutes=M)``, 1 for a plain ``slow``;
+    none for a test its marks skip, which takes no time.
+    """
     marker = item.get_closest_marker("slow")
-    return 0 if marker is None else marker.kwargs.get("minutes", 1)
+    return 0 if marker is None or _skipped(item) else marker.kwargs.get("minutes", 1)
+
+
+def _skipped(item):
+    """Whether the test's marks skip it before it runs: a ``skip``, or a ``skipif`` whose
+    condition is already decided (a string condition is only evaluated when the test runs).
+    """
+    if item.get_closest_marker("skip") is not None:
+        return True
+    return any(condition is True
+               for mark in item.iter_markers("skipif")
+               for condition in (*mark.args, mark.kwargs.get("condition")))
 
 
 def pytest_collection_modifyitems(items):

@@ -77,7 +77,7 @@ def _timed(label, start, **figures):
           + f" ({time.perf_counter() - start:.1f} s in all)")
 
 
-@pytest.mark.slow(minutes=8)
+@pytest.mark.slow(minutes=4)
 @pytest.mark.parametrize("name", BOARDS)
 def test_board_detector_netlist_is_bit_exact(name, tmp_path):
     family, link, synth_opts = board_design(name)
