@@ -101,6 +101,9 @@ def _failures(bench):
     speed = bench["speed"]
     failed += [f"{key} differs from the golden model" for key in
                ("verilator", "pysim", "pysim_viewer", "pysim_vcd") if not speed[key]["bit_exact"]]
+    rate = bench["pysim_rate"]
+    failed += [f"pysim on the {key.replace('_', '-')} design differs from the golden model"
+               for key in ("front_end", "plain") if not rate[key]["bit_exact"]]
     return failed
 
 

@@ -187,6 +187,13 @@ def _phone(bench):
                     "a-phone-photo-through-the-main-command", table(bench["phone"]).rstrip())
 
 
+def _pysim_rate(bench):
+    from .pysim_rate import table
+    return _section("Amaranth simulator rate behind the engine choice",
+                    "amaranth-simulator-rate-behind-the-engine-choice",
+                    table(bench["pysim_rate"]).rstrip())
+
+
 def _speed(bench):
     s = bench["speed"]
     frame, crop = _size(s["frame"]), _size(s["pysim_frame"])
@@ -358,6 +365,6 @@ def render(bench, *, boards_dir):
     """
     return "\n\n".join([
         _header(bench), _throughput(bench), _boards(bench, boards_dir), _comparison(bench),
-        _speed(bench), _phone(bench), _agreement(bench), _localisation(bench["quality"]),
-        _repeatability(bench["quality"]), _coverage(bench["quality"]),
-        _settling(bench["quality"])]) + "\n"
+        _speed(bench), _pysim_rate(bench), _phone(bench), _agreement(bench),
+        _localisation(bench["quality"]), _repeatability(bench["quality"]),
+        _coverage(bench["quality"]), _settling(bench["quality"])]) + "\n"

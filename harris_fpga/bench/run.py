@@ -16,6 +16,7 @@ from .agreement import photo_agreement
 from .boards import BOARDS, build_board, load_reports
 from .frames import frame
 from .phone import PHONE_SIZE, measure_phone
+from .pysim_rate import BAND_ROWS, measure_pysim_rate
 from .quality import quality
 from .quoted import SEED_ESTIMATE, VITIS_CORNER_HARRIS
 from .speed import measure_compile, measure_speed
@@ -45,6 +46,9 @@ class Plan:
         Throughput frame sizes.
     speed_frame, pysim_frame : (int, int)
         Frame of the simulation-speed section, and the crop of it that pysim runs.
+    pysim_band : (int or None, int)
+        (width, height) of the band of the bundled photo on which pysim's rate is measured
+        with the main command's design (width None: the photo's).
     repeats, pysim_repeats : int
         Runs per timed figure.
     agreement_crop : (int, int) or None
@@ -60,6 +64,7 @@ class Plan:
     frames: tuple
     speed_frame: tuple
     pysim_frame: tuple
+    pysim_band: tuple
     repeats: int
     pysim_repeats: int
     agreement_crop: tuple | None
@@ -82,6 +87,7 @@ def plan(*, quick, tiny, frames=None):
         frames=tuple(frames) if frames else default_frames,
         speed_frame=(64, 48) if tiny else (640, 480),
         pysim_frame=(16, 12) if tiny else (64, 48),
+        pysim_band=(32, 4) if tiny else (None, BAND_ROWS),
         repeats=3 if quick else 7, pysim_repeats=1 if quick else 3,
         agreement_crop=(96, 96) if tiny else None,
         build_boards=not quick, compile_fresh=not quick,
@@ -179,6 +185,9 @@ def run_bench(out_dir, plan, log):
     finally:
         if fresh:
             shutil.rmtree(fresh, ignore_errors=True)
+    width, rows = plan.pysim_band
+    result["pysim_rate"] = measure_pysim_rate(log, rows=rows, width=width,
+                                              repeats=plan.pysim_repeats)
     with tempfile.TemporaryDirectory(prefix="harris-bench-phone-") as work:
         result["phone"] = measure_phone(work, log, size=plan.phone_size)
     result["agreement"] = photo_agreement(gaussians=GAUSSIANS, crop=plan.agreement_crop,

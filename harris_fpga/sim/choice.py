@@ -12,16 +12,17 @@ import shutil
 __all__ = ["PYSIM_CYCLES_PER_S", "PYSIM_BUDGET_S", "expected_cycles", "pysim_seconds",
            "choose_backend", "duration"]
 
-#: Amaranth's simulator in this command on its default design (3×3 window, the grid
-#: selection, sub-pixel and budget units), as measured on an idle 2-core machine: the bundled
-#: photo's 77,910 cycles in 319 s, elaboration and the golden model and scikit-image's
-#: corners computed beside it included.
-PYSIM_CYCLES_PER_S = 244
+#: Amaranth's simulator on this command's default design for the bundled photo (3×3 window,
+#: the grid selection, sub-pixel and budget units), in cycles per CPU second (it uses one
+#: core, so per second on an idle machine), elaboration included: the benchmark's "Amaranth
+#: simulator rate behind the engine choice" row (``python -m harris_fpga.bench.pysim_rate``),
+#: 4,947 cycles of a 320×12 band in a median 20.1 CPU seconds.
+PYSIM_CYCLES_PER_S = 247
 #: The 5×5 window is about a fifth slower.
 _GAUSSIAN_5_SLOWDOWN = 1.2
-#: Without the grid selection, sub-pixel and budget units the design is faster: 594 against
-#: 470 cycles per CPU second on a 320-pixel-wide design, measured side by side.
-_FRONT_END_SLOWDOWN = 1.26
+#: Without the grid selection, sub-pixel and budget units the design is faster: the plain
+#: design's cycles per CPU second over the default's in the same row, 384 against 247.
+_FRONT_END_SLOWDOWN = 1.56
 
 #: Longest estimated run for which Amaranth's simulator is chosen by default.
 PYSIM_BUDGET_S = 90

@@ -101,6 +101,22 @@ def test_speed_schema(tiny_run):
     assert speed["pysim_viewer"]["rrd_bytes"] > 0 and speed["pysim_vcd"]["vcd_bytes"] > 0
 
 
+def test_pysim_rate_schema(tiny_run):
+    rate = json.loads((tiny_run[1] / "bench.json").read_text())["pysim_rate"]
+    assert rate["photo"] == "astronaut.jpg" and rate["band"] == [32, 4]
+    for key, units in (("front_end", True), ("plain", False)):
+        row = rate[key]
+        assert row["bit_exact"] is True and row["pixels"] == 32 * 4 < row["cycles"]
+        assert len(row["wall_s"]) == len(row["cpu_s"]) == rate["repeats"]
+        assert row["cycles_per_cpu_s"] == pytest.approx(row["cycles"] / row["median_cpu_s"])
+        assert row["cycles_per_s"] == pytest.approx(row["cycles"] / row["median_wall_s"])
+        # The line buffers are the whole photo's, as the main command builds them for it.
+        assert row["config"]["max_width"] == rate["photo_size"][0]
+        assert (row["config"]["cell"] is not None) == row["config"]["subpixel"] == units
+    assert rate["front_end_slowdown"] == pytest.approx(
+        rate["plain"]["cycles_per_cpu_s"] / rate["front_end"]["cycles_per_cpu_s"])
+
+
 def test_agreement_schema(tiny_run):
     bench = json.loads((tiny_run[1] / "bench.json").read_text())
     assert [r["photo"] for r in bench["agreement"]] == list(PHOTOS)

@@ -142,7 +142,7 @@ def test_backend_choice():
     backend, reason = choose_backend(320 * 240, config)            # the bundled photo
     assert backend == "verilator" and "about 5 min for 76,800 pixels" in reason
     backend, reason = choose_backend(4000 * 3000, replace(config, max_width=4000))
-    assert backend == "verilator" and "13.7 h" in reason
+    assert backend == "verilator" and "13.5 h" in reason
     assert choose_backend(4000 * 3000, config, vcd=True)[0] == "pysim"
     # The budget holds the crops a test or a first look would run, stalls included.
     assert pysim_seconds(64 * 48, config, 0.3) <= PYSIM_BUDGET_S < pysim_seconds(
