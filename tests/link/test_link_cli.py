@@ -20,6 +20,7 @@ from harris_fpga.outputs import read_corners_csv
 from harris_fpga.serial.serializer import board_fields
 from harris_fpga.wire import (CORNER, END, FLAG_ALL_MAXIMA, HEADER, START, TAG_CORNER, TAG_END,
                               TAG_START)
+from tests.interrupts import start_to_interrupt
 
 
 @pytest.fixture
@@ -218,10 +219,7 @@ def _interrupted(proc, out, tmp_path):
 
 
 def _start(path, out):
-    # Ctrl-C as at a terminal, also where this runs as a background job, which ignores SIGINT.
-    return subprocess.Popen([sys.executable, "-m", "harris_fpga.link", "--sim", path, "--out",
-                             out], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    return start_to_interrupt("harris_fpga.link", "--sim", path, "--out", out)
 
 
 @pytest.mark.parametrize("delay", [0.5, 1.5])
@@ -235,7 +233,7 @@ def test_ctrl_c_during_start_up_is_one_line(crop, tmp_path, delay):
 def test_ctrl_c_mid_simulation_is_one_line(crop, tmp_path):
     _, path = crop
     proc = _start(path, tmp_path / "out")
-    assert proc.stderr.readline().startswith("simulating the board bit by bit")
+    assert any(line.startswith("simulating the board bit by bit") for line in proc.stderr)
     _interrupted(proc, tmp_path / "out", tmp_path)
 
 

@@ -26,6 +26,7 @@ from harris_fpga.model import STAGES, corner_records, harris_stages, primed_thre
 from harris_fpga.outputs import OUTPUT_FILES, read_corners_csv
 from harris_fpga.reference import agreement, skimage_corners, strongest
 from tests.images import png_declaring
+from tests.interrupts import start_to_interrupt
 
 EARLIER = {"corners.csv": b"x,y,pixel_x,pixel_y,score\n1.0,2.0,1,2,3\n",
            "report.json": b"{}\n"}
@@ -375,11 +376,7 @@ def test_help(capsys):
 
 @pytest.mark.parametrize("delay", [0.5, 1.5, 3.0])
 def test_ctrl_c_during_start_up_is_one_line(tmp_path, crop_png, delay):
-    # Ctrl-C as at a terminal, also where this runs as a background job, which ignores SIGINT.
-    proc = subprocess.Popen([sys.executable, "-m", "harris_fpga.sim", crop_png, "--out",
-                             tmp_path / "out"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True,
-                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    proc = start_to_interrupt("harris_fpga.sim", crop_png, "--out", tmp_path / "out")
     time.sleep(delay)
     proc.send_signal(signal.SIGINT)
     _out, err = proc.communicate(timeout=120)
