@@ -16,6 +16,11 @@ output holds (``NORMAL``), shows the new data (``WRITETHROUGH``) or the old (``R
 ``REGMODE = "OUTREG"`` adds the output register, enabled by ``OCE``. ``RST`` clears the output,
 on the clock edge or at once (``RESETMODE``). A read of a word the other port writes in the same
 cycle returns the old data. ``INITVAL_00`` … ``INITVAL_3F`` hold 16 words each, in 20-bit slots.
+Width 36 is the pseudo-dual-port mode that Yosys maps a 36-bit write port to
+(``$__PDPW16KD_``), port A writing and port B reading: port A writes ``{DIB, DIA}`` to the pair
+of words ``AD[13:5]`` addresses, the even one low, its four 9-bit quarters under the byte
+enables ``AD[3:0]``; port B at width 36 reads the pair onto ``{DOB, DOA}``, at a narrower width
+onto ``DOB`` as usual. A read on port A or a write on port B in that mode stops the simulation.
 
 ``MULT18X18D``: ``P = A · B``, each operand signed when its ``SIGNED`` input is high, with
 optional input, pipeline and output registers, each on the clock, enable and reset its
@@ -70,18 +75,28 @@ def _dp16kd():
                   f"output {_bits('DO' + p, 18)}"]
     initvals = "\n".join(f"    parameter [319:0] INITVAL_{i:02X} = 320'h0;" for i in range(64))
     init_all = ", ".join(f"INITVAL_{i:02X}" for i in reversed(range(64)))
-    widths = ("1", "2", "4", "9", "18")
+    widths = ("1", "2", "4", "9", "18", "36")
     checks = " && ".join([_either(f"DATA_WIDTH_{p}", widths) for p in "AB"]
+                         + ["(DATA_WIDTH_B != 36 || DATA_WIDTH_A == 36)"]
                          + [_either(f"REGMODE_{p}", ('"NOREG"', '"OUTREG"')) for p in "AB"]
                          + [_either("RESETMODE", ('"SYNC"', '"ASYNC"'))])
     body = []
     for p in "AB":
+        # Only port A writes the 36-bit mode: {DIB, DIA} to a pair of words, under ADA[3:0].
+        write = (f"mem[word{p}] <= (old{p} & ~mask{p}) | (put{p} & mask{p});" if p == "B" else
+                 f"""if (DATA_WIDTH_A != 36)
+                mem[wordA] <= (oldA & ~maskA) | (putA & maskA);
+            else begin
+                mem[{{pairA, 1'b0}}] <= merge(mem[{{pairA, 1'b0}}], diA, adA[1:0]);
+                mem[{{pairA, 1'b1}}] <= merge(mem[{{pairA, 1'b1}}],
+                                               {{{_bits('DIB', 18)}}}, adA[3:2]);
+            end""")
         update = f"""begin
                 if (CE{p} && sel{p}) begin
                     if (!WE{p})
                         latch{p} <= got{p};
                     else if (WRITEMODE_{p} == "WRITETHROUGH")
-                        latch{p} <= di{p} & ((18'd1 << DATA_WIDTH_{p}) - 18'd1);
+                        latch{p} <= {{18'd0, di{p} & ((18'd1 << DATA_WIDTH_{p}) - 18'd1)}};
                     else if (WRITEMODE_{p} == "READBEFOREWRITE")
                         latch{p} <= got{p};
                 end
@@ -97,23 +112,25 @@ def _dp16kd():
     wire [17:0] old{p} = mem[word{p}];
     wire [17:0] mask{p} = lanes(DATA_WIDTH_{p}, ad{p});
     wire [17:0] put{p} = spread(DATA_WIDTH_{p}, ad{p}, di{p});
-    wire [17:0] got{p} = gather(DATA_WIDTH_{p}, ad{p}, old{p});
-    reg [17:0] latch{p} = 18'd0, out{p} = 18'd0;
+    wire [8:0] pair{p} = ad{p}[13:5];
+    wire [35:0] got{p} = DATA_WIDTH_{p} == 36 ? {{mem[{{pair{p}, 1'b1}}], mem[{{pair{p}, 1'b0}}]}}
+                                         : {{18'd0, gather(DATA_WIDTH_{p}, ad{p}, old{p})}};
+    reg [35:0] latch{p} = 36'd0, out{p} = 36'd0;
     always @(posedge clk{p})
         if (CE{p} && sel{p} && WE{p})
-            mem[word{p}] <= (old{p} & ~mask{p}) | (put{p} & mask{p});
+            {write}
     generate
         if (RESETMODE == "ASYNC") begin : output_{p.lower()}
             always @(posedge clk{p} or posedge RST{p})
-                if (RST{p}) begin latch{p} <= 18'd0; out{p} <= 18'd0; end
+                if (RST{p}) begin latch{p} <= 36'd0; out{p} <= 36'd0; end
                 else {update}
         end else begin : output_{p.lower()}
             always @(posedge clk{p})
-                if (RST{p}) begin latch{p} <= 18'd0; out{p} <= 18'd0; end
+                if (RST{p}) begin latch{p} <= 36'd0; out{p} <= 36'd0; end
                 else {update}
         end
     endgenerate
-    assign {{{_bits('DO' + p, 18)}}} = REGMODE_{p} == "OUTREG" ? out{p} : latch{p};""")
+    wire [35:0] do{p} = REGMODE_{p} == "OUTREG" ? out{p} : latch{p};""")
     return f"""
 module DP16KD ({", ".join(x.split(" ", 1)[1] for x in ports)});
     {"; ".join(ports)};
@@ -146,7 +163,7 @@ module DP16KD ({", ".join(x.split(" ", 1)[1] for x in ports)});
     function integer position(input integer w, input [13:0] ad, input integer k);
         integer d;
         begin
-            if (w == 18)
+            if (w >= 18)
                 position = k;
             else if (w == 9)
                 position = ad[3] * 9 + k;
@@ -156,7 +173,26 @@ module DP16KD ({", ".join(x.split(" ", 1)[1] for x in ports)});
             end
         end
     endfunction
+
+    // A word with the 9-bit halves that the byte enables be select replaced by di's.
+    function [17:0] merge(input [17:0] word, input [17:0] di, input [1:0] be);
+        reg [17:0] mask;
+        begin
+            mask = {{{{9{{be[1]}}}}, {{9{{be[0]}}}}}};
+            merge = (word & ~mask) | (di & mask);
+        end
+    endfunction
 {_LANE_FUNCTIONS}{"".join(body)}
+
+    // The 36-bit mode is pseudo-dual-port: port A writes, port B reads onto {{DOB, DOA}}.
+    assign {{{_bits('DOA', 18)}}} = DATA_WIDTH_B == 36 ? doB[17:0] : doA[17:0];
+    assign {{{_bits('DOB', 18)}}} = DATA_WIDTH_B == 36 ? doB[35:18] : doB[17:0];
+    always @(posedge clkA)
+        if (DATA_WIDTH_A == 36 && CEA && selA && !WEA)
+            $fatal(1, "DP16KD %m: a read on port A in the 36-bit mode is not modelled");
+    always @(posedge clkB)
+        if (DATA_WIDTH_A == 36 && CEB && selB && WEB)
+            $fatal(1, "DP16KD %m: a write on port B in the 36-bit mode is not modelled");
 endmodule
 """
 

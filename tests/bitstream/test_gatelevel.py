@@ -32,7 +32,7 @@ from tests.images import crop, extremes
 _NO_DP16KD_36 = pytest.mark.skip(reason="the ECP5 DP16KD model lacks the 36-bit "
                                         "pseudo-dual-port mode the grid selection maps to")
 
-BOARDS = ("icebreaker", pytest.param("ulx3s", marks=_NO_DP16KD_36))
+BOARDS = ("icebreaker", "ulx3s")
 
 #: Family → the DSP block Yosys maps a multiplier to.
 DSP = {"ice40": "SB_MAC16", "ecp5": "MULT18X18D"}
