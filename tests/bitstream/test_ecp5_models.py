@@ -87,7 +87,7 @@ module bench(input clk);
     initial $readmemh("ops.hex", ops);
     // Each cycle's reads, then the next cycle's pins, between the rising edges.
     always @(negedge clk) begin
-        $display("%h %h", {{high, low}}, half);
+        $display("read %h %h", {{high, low}}, half);
         if (n == {cycles})
             $finish;
         else begin
@@ -162,9 +162,9 @@ def test_dp16kd_36_bit_pseudo_dual_port(tmp_path):
     done = subprocess.run([str(tmp_path / "obj_dir" / "bench")], cwd=tmp_path,
                           capture_output=True, text=True, check=True)
     shutil.rmtree(tmp_path / "obj_dir")
-    # The first line is before the first cycle; each next one holds the reads of a cycle.
-    got = [tuple(int(x, 16) for x in line.split()) for line in done.stdout.split("\n")[1:]
-           if line.strip()]
+    # The first reads are before the first cycle; each next ones are those of a cycle.
+    got = [tuple(int(x, 16) for x in line.split()[1:]) for line in done.stdout.splitlines()
+           if line.startswith("read ")][1:]
     assert len(got) == len(want)
     for index, (g, w) in enumerate(zip(got, want)):
         assert g == w, f"cycle {index}: pins {pins[index]}, read {g[0]:09x} {g[1]:05x}, " \
