@@ -25,14 +25,18 @@ from harris_fpga.model import harris_sequence
 from harris_fpga.serial.serializer import board_fields
 from tests.images import crop, extremes
 
-#: The ULX3S's grid selection is mapped to a DP16KD in its 36-bit pseudo-dual-port mode
-#: (``DATA_WIDTH_A = DATA_WIDTH_B = 36``), which the DP16KD model of
-#: :mod:`harris_fpga.bitstream.ecp5_models` does not describe: its netlists stop at their
-#: first cycle ("a configuration this model does not describe").
-_NO_DP16KD_36 = pytest.mark.skip(reason="the ECP5 DP16KD model lacks the 36-bit "
-                                        "pseudo-dual-port mode the grid selection maps to")
+#: Yosys 0.71's ``synth_ecp5`` stops on the ULX3S's UART board top, in abc9's reintegration of
+#: the mapped logic: "Assert `GetSize(conn.first) == GetSize(conn.second)' failed in
+#: kernel/rtlil.cc:2993".
+_YOSYS_ASSERTS = pytest.mark.skip(reason="Yosys 0.71's synth_ecp5 fails an internal assertion "
+                                         "on the ULX3S UART top")
 
-BOARDS = ("icebreaker", "ulx3s")
+
+def boards(icebreaker, ulx3s, *ulx3s_marks):
+    """Both boards, each with the minutes its case took in the last full run."""
+    return [pytest.param("icebreaker", marks=pytest.mark.slow(minutes=icebreaker)),
+            pytest.param("ulx3s", marks=[pytest.mark.slow(minutes=ulx3s), *ulx3s_marks])]
+
 
 #: Family → the DSP block Yosys maps a multiplier to.
 DSP = {"ice40": "SB_MAC16", "ecp5": "MULT18X18D"}
@@ -77,8 +81,7 @@ def _timed(label, start, **figures):
           + f" ({time.perf_counter() - start:.1f} s in all)")
 
 
-@pytest.mark.slow(minutes=4)
-@pytest.mark.parametrize("name", BOARDS)
+@pytest.mark.parametrize("name", boards(4, 26))
 def test_board_detector_netlist_is_bit_exact(name, tmp_path):
     family, link, synth_opts = board_design(name)
     detector, config = link.detector, link.config
@@ -113,8 +116,7 @@ def test_board_detector_netlist_is_bit_exact(name, tmp_path):
            simulation=simulated)
 
 
-@pytest.mark.slow(minutes=5)
-@pytest.mark.parametrize("name", BOARDS)
+@pytest.mark.parametrize("name", boards(5, 5, _YOSYS_ASSERTS))
 def test_board_uart_top_netlist_is_bit_exact(name, tmp_path):
     family, link, synth_opts = board_design(name)
     config = link.config
