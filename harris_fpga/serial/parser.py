@@ -124,10 +124,12 @@ class FrameParser(wiring.Component):
         # whose payload is read from it.
         #
         # Timing. Everything the handshakes and enables are decided from is a flip-flop: the
-        # state is one-hot, the pixel output is a register (`o.valid` and its payload), the
-        # CRC takes its input from registers a clock after the byte, and every comparison of
-        # a counter with a constant or a header field is made a clock ahead (the idle timeout,
-        # end of line, end of frame) or in a state of its own (the header's checks).
+        # state is one-hot, the received byte is taken into a register with its comparisons
+        # with the sync word's bytes (so `i.ready` is a flip-flop too), the pixel output is a
+        # register (`o.valid` and its payload), the CRC takes its input from registers a clock
+        # after the byte, and every comparison of a counter with a constant or a header field
+        # is made a clock ahead (the idle timeout, end of line, end of frame) or in a state of
+        # its own (the header's checks).
         m = Module()
         m.submodules.crc = crc16 = CRC16.create()
 
@@ -171,7 +173,19 @@ class FrameParser(wiring.Component):
                      crc16.data.eq(crc_data)]
         m.d.sync += [crc_start.eq(0), crc_valid.eq(0)]
 
-        byte = self.i.payload
+        # The received byte, held until a state takes it, with whether it is each byte of the
+        # sync word. A byte every other clock is far more than the line brings.
+        byte = Signal(UARTByte, reset_less=True)
+        byte_valid = Signal()
+        byte_is = Signal(len(SYNC), reset_less=True)
+        take = Signal()
+        m.d.comb += self.i.ready.eq(~byte_valid)
+        with m.If(self.i.valid & ~byte_valid):
+            m.d.sync += [byte_valid.eq(1), byte.eq(self.i.payload),
+                         byte_is.eq(Cat(self.i.payload.data == expected for expected in SYNC))]
+        with m.If(take):
+            m.d.sync += byte_valid.eq(0)
+
         m.d.comb += [
             self.threshold.eq(fields.threshold),
             self.budget.eq(fields.budget),
@@ -194,8 +208,8 @@ class FrameParser(wiring.Component):
         room = ~self.o.valid | self.o.ready
         load = Signal()
         value = Signal(8)
-        m.d.comb += [self.i.ready.eq(at["pixels"] & room),
-                     load.eq((self.i.valid & at["pixels"] | at["pad"]) & room),
+        m.d.comb += [take.eq(byte_valid & at["pixels"] & room),
+                     load.eq((byte_valid & at["pixels"] | at["pad"]) & room),
                      value.eq(Mux(at["pad"], 0, byte.data))]
         with m.If(pixel_taken):
             m.d.sync += [self.o.valid.eq(0), first.eq(0)]
@@ -235,8 +249,7 @@ class FrameParser(wiring.Component):
         # the header shifts, so that the sync logic is a gate away from flip-flops.
         head_is = Signal(len(SYNC))
         feed_is = Signal(len(SYNC))
-        m.d.comb += feed_is.eq(Mux(at["replay"], head_is,
-                                   Cat(byte.data == expected for expected in SYNC)))
+        m.d.comb += feed_is.eq(Mux(at["replay"], head_is, byte_is))
 
         def shift_header():
             m.d.sync += [header.eq(Cat(header[8:], feed)),
@@ -266,10 +279,10 @@ class FrameParser(wiring.Component):
         with m.If(at["hunt"]):
             # The sync word has no prefix that is also its suffix, so on a mismatch the only
             # partial match left is its first byte.
-            m.d.comb += [self.i.ready.eq(1), self.hunting.eq(~matched.any())]
-            with m.If(hunt(m, self.i.valid)):
+            m.d.comb += [take.eq(byte_valid), self.hunting.eq(~matched.any())]
+            with m.If(hunt(m, byte_valid)):
                 goto(("hunt",), "header")
-            with m.If(self.i.valid | ~matched.any()):
+            with m.If(byte_valid | ~matched.any()):
                 m.d.comb += idle_clear.eq(1)
             with m.Elif(idle_done):
                 m.d.comb += idle_clear.eq(1)
@@ -278,8 +291,8 @@ class FrameParser(wiring.Component):
                 m.d.comb += idle_step.eq(1)
 
         with m.If(at["header"]):
-            m.d.comb += self.i.ready.eq(1)
-            with m.If(self.i.valid):
+            m.d.comb += take.eq(byte_valid)
+            with m.If(byte_valid):
                 m.d.comb += idle_clear.eq(1)
                 shift_header()
                 m.d.sync += [count.eq(count + 1), crc_valid.eq(count < _CRC_BYTES)]
@@ -342,7 +355,7 @@ class FrameParser(wiring.Component):
                 goto(("wait",), "pixels")
 
         with m.If(at["pixels"]):
-            with m.If(self.i.valid):
+            with m.If(byte_valid):
                 m.d.comb += idle_clear.eq(1)
             with m.Else():
                 m.d.comb += idle_step.eq(1)

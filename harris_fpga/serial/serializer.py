@@ -167,22 +167,44 @@ class RecordSerializer(wiring.Component):
 
         assert all(len(value) >= 16 for value in records.values())   # a first byte is not last
 
+        # The next record is chosen a clock before it begins, into a one-hot register: while
+        # the serializer is idle nothing it holds changes and no item it has on offer goes, so
+        # the choice still holds a clock later, and the inputs' decoding stays off the paths
+        # into `kind` and the byte on offer.
+        choices = ("CRC", "S", "C", "E", "skip")
+        chosen = Signal(len(choices))
+        choice = Signal(len(choices))
+        with m.If(crc_next):
+            m.d.comb += choice.eq(1 << choices.index("CRC"))
+        with m.Elif(self.start.valid):
+            m.d.comb += choice.eq(1 << choices.index("S"))
+        with m.Elif(self.corners.valid):
+            with m.If(corner.corner & ~corner_sent):
+                m.d.comb += choice.eq(1 << choices.index("C"))
+            with m.Elif(corner.eof):
+                with m.If(self.summary.valid):
+                    m.d.comb += choice.eq(1 << choices.index("E"))
+            with m.Else():
+                m.d.comb += choice.eq(1 << choices.index("skip"))
+
+        with m.If(chosen.any()):
+            m.d.sync += chosen.eq(0)
+        with m.Elif(~self.o.valid & ~fetch & ~refill):
+            m.d.sync += chosen.eq(choice)
+
         def begin(name):
             return [kind.eq(kinds.index(name)), self.o.valid.eq(1), last.eq(0),
                     self.o.payload.eq(records[name][:8])]
 
-        with m.If(~self.o.valid & ~fetch & ~refill):
-            with m.If(crc_next):
-                m.d.sync += begin("CRC") + [crc_next.eq(0)]
-            with m.Elif(self.start.valid):
-                m.d.sync += begin("S") + [count.eq(0)]
-            with m.Elif(self.corners.valid):
-                with m.If(corner.corner & ~corner_sent):
-                    m.d.sync += begin("C")
-                with m.Elif(corner.eof):
-                    with m.If(self.summary.valid):
-                        m.d.sync += begin("E")
-                with m.Else():
-                    m.d.comb += self.corners.ready.eq(1)  # neither a corner nor an end: no record
+        with m.If(chosen[choices.index("CRC")]):
+            m.d.sync += begin("CRC") + [crc_next.eq(0)]
+        with m.If(chosen[choices.index("S")]):
+            m.d.sync += begin("S") + [count.eq(0)]
+        with m.If(chosen[choices.index("C")]):
+            m.d.sync += begin("C")
+        with m.If(chosen[choices.index("E")]):
+            m.d.sync += begin("E")
+        with m.If(chosen[choices.index("skip")]):
+            m.d.comb += self.corners.ready.eq(1)  # neither a corner nor an end: no record
 
         return m
