@@ -18,10 +18,12 @@ class LogicSquare(wiring.Component):
 
     ``x = 32·h + l`` with ``h`` the signed top six bits and ``l`` the low five, so that
     ``x² = 1024·h² + l² + 32·2hl`` and ``2hl = (h + l)² − h² − l²``: three squares of at most
-    seven bits, each a lookup table a few LUTs deep, and no product of two variables nor an
-    absolute value. The first clock looks up ``h²`` and ``l²`` and adds ``h + l``; the second
-    looks up ``(h + l)²`` and forms ``1024·h² + l² − 32·(h² + l²)``, a concatenation less two
-    shifted terms; ``p`` adds the last term. Each clock holds one carry chain.
+    seven bits, each a table in a block RAM, and no product of two variables nor an absolute
+    value. The first clock looks up ``h²`` and ``l²`` and adds ``h + l``; the second looks up
+    ``(h + l)²`` and forms ``1024·h² + l² − 32·(h² + l²)``, a concatenation less two shifted
+    terms; ``p`` adds the last term. Each clock holds one carry chain. The tables' read
+    registers are the clocks' registers: in LUTs the three tables took about two thirds of the
+    square's logic cells, and the UP5K's lines leave block RAMs over.
 
     Attributes
     ----------
@@ -47,31 +49,27 @@ class LogicSquare(wiring.Component):
             return reg
 
         h, l = self.x[5:].as_signed(), self.x[:5]
-        hh = registered(_table(m, h, 11, "h_squares"), "hh")    # ≤ 1024
-        ll = registered(_table(m, l, 10, "l_squares"), "ll")    # < 1024
+        hh = _table(m, h, 11, self.en, "h_squares")              # ≤ 1024
+        ll = _table(m, l, 10, self.en, "l_squares")              # < 1024
         s = registered(h + l, "s")                               # −32 … 62: signed(7)
-        ss = registered(_table(m, s, 12, "sum_squares"), "ss")
+        ss = _table(m, s, 12, self.en, "sum_squares")
         rest = registered(Cat(ll, hh) - (hh << 5) - (ll << 5), "rest")
         # 2hl is negative where h is: the sum is taken whole and its low 20 bits kept.
         m.d.comb += self.p.eq(rest + (ss << 5))
         return m
 
 
-def _table(m, x, width, name):
-    """``x²`` as a lookup table on every value of ``x``, built from LUTs.
-
-    Left to itself, Yosys would put the larger tables in block RAM, which the iCE40 has none
-    to spare of and whose read nextpnr does not time; ``rom_style`` keeps them in logic.
-    """
+def _table(m, x, width, en, name):
+    """``x²`` for every value of ``x``, as a block RAM read on the clocks ``en`` is high."""
     count = 1 << len(x)
     signed = x.shape().signed
     squares = [(v - count if signed and v >= count // 2 else v) ** 2 for v in range(count)]
     # Values whose square does not fit never occur (h + l is at least −32, not −64).
     squares = [sq if sq >> width == 0 else 0 for sq in squares]
     m.submodules[name] = table = Memory(shape=width, depth=count, init=squares,
-                                        attrs={"rom_style": "logic"})
-    read = table.read_port(domain="comb")
-    m.d.comb += read.addr.eq(x.as_unsigned())
+                                        attrs={"rom_style": "block"})
+    read = table.read_port(domain="sync")
+    m.d.comb += [read.addr.eq(x.as_unsigned()), read.en.eq(en)]
     return read.data
 
 

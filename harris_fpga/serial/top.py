@@ -24,8 +24,7 @@ __all__ = ["SerialDetector"]
 def _latch(shape):
     """A one-item queue whose ``valid`` and ``ready`` both come from one flip-flop, so that no
     combinational path crosses it. It takes an item every other cycle at most, which costs
-    nothing on either side of the detector: bytes arrive every ten bit times, and corner
-    records are sparse.
+    nothing after the detector: corner records are sparse.
     """
     return SyncFIFOBuffered(width=Shape.cast(shape).width, depth=1)
 
@@ -33,9 +32,10 @@ def _latch(shape):
 class SerialDetector(wiring.Component):
     """A :class:`~.core.HarrisDetector` fed and read over one UART.
 
-    UART receiver → receive buffer → latch → :class:`~.parser.FrameParser` → detector → latch →
-    :class:`~.serializer.RecordSerializer` → UART transmitter. The latches keep the block RAM's
-    slow output and the serializer's decoding off the detector's timing paths. The receive
+    UART receiver → receive buffer → :class:`~.parser.FrameParser` → detector → latch →
+    :class:`~.serializer.RecordSerializer` → UART transmitter. The latch keeps the serializer's
+    decoding off the detector's timing paths; the parser needs none before it, since it takes
+    each byte into a register and its ready is a flip-flop. The receive
     buffer absorbs the input while the detector waits, either between frames or while the
     transmitter is behind on a burst of corners.
 
@@ -161,7 +161,6 @@ class SerialDetector(wiring.Component):
         m.submodules.rx = rx = self._rx
         m.submodules.rx_buffer = rx_buffer = self._rx_buffer(width=Shape.cast(UARTByte).width,
                                                              depth=self._rx_depth)
-        m.submodules.rx_latch = rx_latch = _latch(UARTByte)
         m.submodules.parser = parser = FrameParser(max_width=cfg.max_width,
                                                    idle_cycles=self._idle_cycles)
         m.submodules.detector = detector = self._detector
@@ -179,8 +178,7 @@ class SerialDetector(wiring.Component):
         if cfg.cell is not None:
             m.d.comb += detector.all_maxima.eq(parser.all_maxima)
         wiring.connect(m, rx.o, rx_buffer.w_stream)
-        wiring.connect(m, rx_buffer.r_stream, rx_latch.w_stream)
-        wiring.connect(m, rx_latch.r_stream, parser.i)
+        wiring.connect(m, rx_buffer.r_stream, parser.i)
         wiring.connect(m, parser.o, detector.i)
         wiring.connect(m, parser.start, serializer.start)
         wiring.connect(m, parser.summary, serializer.summary)
