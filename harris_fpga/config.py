@@ -26,9 +26,9 @@ class HarrisConfig:
     gaussian : int
         Size of the binomial window: 3 ([1 2 1]/4 per axis) or 5 ([1 4 6 4 1]/16 per axis).
         The default is 3 because that is what fits the iCE40 UP5K: a 5×5 window needs 18
-        multipliers against the UP5K's 8 DSPs, and with the other 10 built from logic the
-        iCEBreaker design needs 7 004 logic cells of the 5 280 there are (``python
-        boards/icebreaker.py --gaussian 5`` fails placement). The ECP5 build uses 5, which
+        multipliers against the UP5K's 8 DSPs, and the other 10, built from tables in three
+        block RAMs each, need all 30 of the UP5K's block RAMs before the line buffers take
+        any. The ECP5 build uses 5, which
         agrees better with scikit-image.
     k : Fraction or float or str
         Harris sensitivity. It must be an exact dyadic fraction (``n / 2**b``) in (0, 1/4), so

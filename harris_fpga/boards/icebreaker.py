@@ -22,15 +22,16 @@ from ..serial.top import SerialDetector
 
 #: Defaults: 1024-pixel lines, the 3×3 window, 3 Mbaud (the FT2232H runs it reliably) and a
 #: 30 MHz core clock (an exact 10 clocks per bit), the highest the build has been measured to
-#: meet timing at: aimed at 48 MHz (12 MHz × 4; 800×600 at 60 frames/s with VESA blanking
-#: needs 40 MHz) it reaches 36.4 MHz, stopped by the frame parser's comparison of each
-#: received byte with the sync word (docs/timing.md). 30 MHz carries 640×480 at 60 frames/s
-#: with VESA blanking (25.175 MHz). 1024 rather than 640: the line buffers then fill their block
-#: RAMs exactly, so no read-data multiplexers join part-used RAMs, which costs fewer logic
-#: cells; 1280 needs more block RAM than the UP5K has. The 5×5 window does not fit
-#: (``--gaussian 5`` fails placement), and neither does any of the front-end units
-#: (``--cell 32``, ``--subpixel``, ``--budget-unit``): each needs several hundred more logic
-#: cells than the UP5K has left.
+#: meet timing at: built at 30 MHz it packs into 4 769 of the 5 280 logic cells and reaches
+#: 41.1 MHz, stopped by the record serializer's CRC step to the transmitter (docs/timing.md);
+#: 48 MHz (12 MHz × 4; 800×600 at 60 frames/s with VESA blanking needs 40 MHz) is the aim.
+#: 30 MHz carries 640×480 at 60 frames/s with VESA blanking (25.175 MHz). 1024 rather than
+#: 640: the line buffers then fill their block RAMs exactly, so no read-data multiplexers join
+#: part-used RAMs, which costs fewer logic cells; 1280 needs more block RAM than the UP5K has.
+#: The logic squares' tables take the other 12 block RAMs, so the 5×5 window (10 such squares)
+#: does not fit, and neither do the grid selection and the budget unit (``--cell 32``,
+#: ``--budget-unit``), whose memories need block RAM; ``--subpixel`` needs none, and with the
+#: tables in block RAM is untried.
 DEFAULTS = dict(max_width=1024, gaussian=3, clock_mhz=30.0, baud=3_000_000,
                 cell=0, per_cell=1, subpixel=False, budget_unit=False)
 

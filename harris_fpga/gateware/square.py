@@ -14,7 +14,7 @@ __all__ = ["Square", "LogicSquare"]
 
 
 class LogicSquare(wiring.Component):
-    """``p = x²`` of a gradient built from logic, ready two enabled clocks after ``x``.
+    """``p = x²`` of a gradient without a multiplier, ready two enabled clocks after ``x``.
 
     ``x = 32·h + l`` with ``h`` the signed top six bits and ``l`` the low five, so that
     ``x² = 1024·h² + l² + 32·2hl`` and ``2hl = (h + l)² − h² − l²``: three squares of at most
@@ -80,7 +80,7 @@ class Square(Stage):
     product takes two clocks (operand and product registers inside a DSP block, or a
     :class:`LogicSquare`), the third zeroes the rows outside: the iCE40 UP5K has 8 DSP
     multipliers, fewer than the 3·rows + 3 the detector needs, so ``lut_squares`` of the
-    squares (outer rows first) are made from logic.
+    squares (outer rows first) are made from tables and adders (:class:`LogicSquare`).
 
     Parameters
     ----------
