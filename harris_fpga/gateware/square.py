@@ -1,6 +1,6 @@
 """Square: the gradient products Ix², Iy² and Ix·Iy of a column of gradients."""
 
-from amaranth.hdl import Cat, Module, Mux, Signal, unsigned
+from amaranth.hdl import Array, C, Cat, Module, Mux, Signal, unsigned
 from amaranth.lib import data, wiring
 from amaranth.lib.memory import Memory
 from amaranth.lib.wiring import In, Out
@@ -60,17 +60,37 @@ class LogicSquare(wiring.Component):
 
 
 def _table(m, x, width, en, name):
-    """``x²`` for every value of ``x``, as a block RAM read on the clocks ``en`` is high."""
+    """``x²`` for every value of ``x``, read on the clocks ``en`` is high, from a block RAM.
+
+    The block RAM holds bits 2 to 9 of each square, a table exactly 8 bits wide: Yosys 0.71
+    maps a 10- or 12-bit-wide table to an iCE40 block RAM read 16 bits wide and leaves some of
+    its bits' initial contents undefined, so that the bitstream would read wrong squares,
+    while 4-, 8- and 16-bit-wide tables map right (docs/timing.md). The other bits need no
+    table: bit 0 of ``x²`` is bit 0 of ``x`` and bit 1 is always 0 (an odd square is 1 modulo
+    8, an even one 0 modulo 4); bits 10 and up, set only for ``|x| ≥ 32``, are a small
+    function of ``x`` in LUTs, registered beside the read.
+    """
     count = 1 << len(x)
     signed = x.shape().signed
     squares = [(v - count if signed and v >= count // 2 else v) ** 2 for v in range(count)]
     # Values whose square does not fit never occur (h + l is at least −32, not −64).
     squares = [sq if sq >> width == 0 else 0 for sq in squares]
-    m.submodules[name] = table = Memory(shape=width, depth=count, init=squares,
+    m.submodules[name] = table = Memory(shape=8, depth=count,
+                                        init=[sq >> 2 & 0xFF for sq in squares],
                                         attrs={"rom_style": "block"})
     read = table.read_port(domain="sync")
     m.d.comb += [read.addr.eq(x.as_unsigned()), read.en.eq(en)]
-    return read.data
+    low = Signal(name=f"{name}_bit0", reset_less=True)
+    parts = [low, C(0, 1), read.data]
+    with m.If(en):
+        m.d.sync += low.eq(x[0])
+    if width > 10:
+        high = Signal(width - 10, name=f"{name}_high", reset_less=True)
+        top = Array(C(sq >> 10, width - 10) for sq in squares)
+        with m.If(en):
+            m.d.sync += high.eq(top[x.as_unsigned()])
+        parts.append(high)
+    return Cat(*parts)
 
 
 class Square(Stage):

@@ -11,18 +11,24 @@ with the link's bytes on its rx pin, bit by bit, and its tx pin decoded by the h
 
 import argparse
 import importlib
+import json
+import subprocess
 import time
 
 import numpy as np
 import pytest
 
-from harris_fpga.bitstream.gatelevel import synthesize
+from amaranth.back import rtlil
+
+from harris_fpga.bitstream.gatelevel import _yosys, synthesize, yosys_share
 from harris_fpga.bitstream.netlist import unregistered_dsps
 from harris_fpga.gateware.core import HarrisDetector
+from harris_fpga.gateware.square import LogicSquare
 from harris_fpga.link.protocol import RecordDecoder, StartRecord, encode_frame, pixel_crc
 from harris_fpga.link.simlink import quiet_patience
 from harris_fpga.model import harris_sequence
 from harris_fpga.serial.serializer import board_fields
+from harris_fpga.sim.verilator import _verilator
 from tests.images import crop, extremes
 
 #: Yosys 0.71's ``synth_ecp5`` stops on the ULX3S's UART board top, in abc9's reintegration of
@@ -149,3 +155,53 @@ def test_board_uart_top_netlist_is_bit_exact(name, tmp_path):
     assert cycles > 10 * link.divisor * len(sent)
     _timed(f"{name} UART top (divisor {link.divisor}, {cycles} cycles)", start,
            synthesis=netlist.synth_s, compile=netlist.compile_s, simulation=seconds)
+
+
+#: Drives every gradient value into the square, one a clock, and prints each square as it
+#: comes out: ``p`` shows the square of the value ``latency − 1`` clocks before.
+_SQUARE_BENCH = """
+module bench;
+  reg clk = 0, en = 1; reg signed [10:0] x; integer v;
+  wire [19:0] p;
+  square dut(.clk(clk), .rst(1'b0), .x(x), .en(en), .p(p));
+  initial begin
+    for (v = -1023; v < 1023 + %(latency)d; v = v + 1) begin
+      x = v; #1 clk = 1; #1 clk = 0;
+      if (v >= -1023 + %(latency)d - 1) $display("%%0d", p);
+    end
+    $finish;
+  end
+endmodule
+"""
+
+
+@pytest.mark.slow(minutes=1)
+def test_logic_square_netlist_squares_every_gradient(tmp_path):
+    """The iCEBreaker's squares built without a multiplier, as its synthesis maps them: their
+    tables in block RAM, whose initial contents are what a wrong mapping gets wrong.
+    """
+    family, _, synth_opts = board_design("icebreaker")
+    (tmp_path / "square.il").write_text(rtlil.convert(LogicSquare(), name="square"))
+    script = "; ".join(["read_rtlil square.il",
+                        f"synth_ice40 {' '.join(synth_opts)} -top square",
+                        "tee -q -o stat.json stat -json", "delete t:$scopeinfo",
+                        "write_verilog -noattr square.v"])
+    subprocess.run([_yosys(), "-q", "-p", script], cwd=tmp_path, check=True,
+                   capture_output=True)
+    cells = json.loads((tmp_path / "stat.json").read_text())["modules"]["\\square"]
+    assert cells["num_cells_by_type"].get("SB_RAM40_4K") == 3
+
+    (tmp_path / "bench.v").write_text(_SQUARE_BENCH % {"latency": LogicSquare.latency})
+    exe, env, _ = _verilator()
+    models = yosys_share() / family / "cells_sim.v"
+    subprocess.run([exe, "--binary", "--timing", "-CFLAGS", "-fcoroutines", "-Wno-fatal",
+                    "-Wno-lint", "-Wno-style", "-DNO_ICE40_DEFAULT_ASSIGNMENTS",
+                    "--top-module", "bench", "-o", "bench", "-MAKEFLAGS",
+                    "OPT_FAST=-O1 OPT_SLOW=-O1 OPT_GLOBAL=-O1",
+                    "bench.v", "square.v", str(models)],
+                   cwd=tmp_path, env=env, check=True, capture_output=True)
+    done = subprocess.run([str(tmp_path / "obj_dir" / "bench")], capture_output=True,
+                          text=True, check=True)
+    got = np.array([int(line) for line in done.stdout.splitlines() if line.isdigit()])
+    gradients = np.arange(-1023, 1024)
+    np.testing.assert_array_equal(got, gradients ** 2)

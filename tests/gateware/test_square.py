@@ -1,9 +1,10 @@
 import numpy as np
 import pytest
 from amaranth.lib import data
+from amaranth.sim import Simulator
 
 from harris_fpga import fixedpoint as fx
-from harris_fpga.gateware.square import Square
+from harris_fpga.gateware.square import LogicSquare, Square
 from harris_fpga.gateware.xy_gradient import XYGradient
 from tests.streams import run_unit
 
@@ -73,3 +74,25 @@ def test_properties():
     dut = Square(XYGradient(rows=ROWS).output_layout, rows=ROWS, lut_squares=3)
     assert (dut.rows, dut.lut_squares, dut.taps) == (ROWS, 3, False)
     assert [name for name, _ in dut.output_layout] == ["ixx", "iyy", "ixy", "taps"]
+
+
+def test_logic_square_every_input():
+    """Every 11-bit input whose square fits 20 bits (the Sobel bounds ±1020 and beyond), so
+    every word of the three tables and every boundary between their parts (``|x| = 32``,
+    ``h = −32``) is read, one input a clock.
+    """
+    dut, inputs, got = LogicSquare(), range(-1023, 1024), []
+
+    async def bench(ctx):
+        ctx.set(dut.en, 1)
+        for n, x in enumerate([*inputs, *[0] * (dut.latency - 1)]):
+            ctx.set(dut.x, x)
+            await ctx.tick()
+            if n >= dut.latency - 1:
+                got.append(ctx.get(dut.p))
+
+    sim = Simulator(dut)
+    sim.add_clock(1e-6)
+    sim.add_testbench(bench)
+    sim.run()
+    assert got == [x * x for x in inputs]
