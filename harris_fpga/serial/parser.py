@@ -203,13 +203,16 @@ class FrameParser(wiring.Component):
             m.d.sync += [idle.eq(idle + 1), idle_done.eq(idle == self._idle_cycles - 1)]
 
         # The pixel output register: loaded with the next pixel (a received byte while the
-        # frame's pixels come, a zero while it is padded) whenever it has room.
+        # frame's pixels come, a zero while it is padded) whenever it is empty. That is a pixel
+        # every other clock at most, far more than the line brings, and it keeps the
+        # detector's input ready off the paths into the byte register and the state: whether
+        # a byte is taken is decided from flip-flops alone.
         pixel_taken = self.o.valid & self.o.ready
-        room = ~self.o.valid | self.o.ready
         load = Signal()
         value = Signal(8)
-        m.d.comb += [take.eq(byte_valid & at["pixels"] & room),
-                     load.eq((byte_valid & at["pixels"] | at["pad"]) & room),
+        m.d.comb += [take.eq(byte_valid & (at["hunt"] | at["header"]
+                                           | at["pixels"] & ~self.o.valid)),
+                     load.eq((byte_valid & at["pixels"] | at["pad"]) & ~self.o.valid),
                      value.eq(Mux(at["pad"], 0, byte.data))]
         with m.If(pixel_taken):
             m.d.sync += [self.o.valid.eq(0), first.eq(0)]
@@ -279,7 +282,7 @@ class FrameParser(wiring.Component):
         with m.If(at["hunt"]):
             # The sync word has no prefix that is also its suffix, so on a mismatch the only
             # partial match left is its first byte.
-            m.d.comb += [take.eq(byte_valid), self.hunting.eq(~matched.any())]
+            m.d.comb += self.hunting.eq(~matched.any())
             with m.If(hunt(m, byte_valid)):
                 goto(("hunt",), "header")
             with m.If(byte_valid | ~matched.any()):
@@ -291,7 +294,6 @@ class FrameParser(wiring.Component):
                 m.d.comb += idle_step.eq(1)
 
         with m.If(at["header"]):
-            m.d.comb += take.eq(byte_valid)
             with m.If(byte_valid):
                 m.d.comb += idle_clear.eq(1)
                 shift_header()
