@@ -21,18 +21,17 @@ from ..bitstream.clocks import ice40_pll, pll_domain
 from ..serial.top import SerialDetector
 
 #: Defaults: 1024-pixel lines, the 3×3 window, 3 Mbaud (the FT2232H runs it reliably) and a
-#: 30 MHz core clock (an exact 10 clocks per bit), the highest the build has been measured to
-#: meet timing at: built at 30 MHz it packs into 4 769 of the 5 280 logic cells and reaches
-#: 41.1 MHz, stopped by the record serializer's CRC step to the transmitter (docs/timing.md);
-#: 48 MHz (12 MHz × 4; 800×600 at 60 frames/s with VESA blanking needs 40 MHz) is the aim.
-#: 30 MHz carries 640×480 at 60 frames/s with VESA blanking (25.175 MHz). 1024 rather than
-#: 640: the line buffers then fill their block RAMs exactly, so no read-data multiplexers join
-#: part-used RAMs, which costs fewer logic cells; 1280 needs more block RAM than the UP5K has.
-#: The logic squares' tables take the other 12 block RAMs, so the 5×5 window (10 such squares)
-#: does not fit, and neither do the grid selection and the budget unit (``--cell 32``,
-#: ``--budget-unit``), whose memories need block RAM; ``--subpixel`` needs none, and with the
-#: tables in block RAM is untried.
-DEFAULTS = dict(max_width=1024, gaussian=3, clock_mhz=30.0, baud=3_000_000,
+#: 36 MHz core clock (an exact 12 clocks per bit), at which the build has been measured to meet
+#: timing: it reaches 42.81 MHz there, and aimed at 48 MHz (12 MHz × 4; 800×600 at 60 frames/s
+#: with VESA blanking needs 40 MHz) 40.07 MHz, stopped by the line buffers' forwarding
+#: (docs/timing.md). 36 MHz carries 640×480 at 60 frames/s with VESA blanking (25.175 MHz).
+#: 1024 rather than 640: the line buffers then fill their block RAMs exactly, so no read-data
+#: multiplexers join part-used RAMs, which costs fewer logic cells; 1280 needs more block RAM
+#: than the UP5K has. The logic squares' tables take the other 12 block RAMs, so the 5×5 window
+#: (10 such squares) does not fit, and neither do the grid selection and the budget unit
+#: (``--cell 32``, ``--budget-unit``), whose memories need block RAM; ``--subpixel`` needs
+#: none, and with the tables in block RAM is untried.
+DEFAULTS = dict(max_width=1024, gaussian=3, clock_mhz=36.0, baud=3_000_000,
                 cell=0, per_cell=1, subpixel=False, budget_unit=False)
 
 #: SB_MAC16 blocks on the UP5K.

@@ -181,11 +181,11 @@ def _check_report(out, result, report, *, family):
     assert "Ignoring boxed module" not in result.stdout + result.stderr
 
 
-@pytest.mark.slow(minutes=37)
+@pytest.mark.slow(minutes=15)
 def test_icebreaker_build_meets_timing(tmp_path):
     out, result, report = _build(tmp_path, "icebreaker")
     assert report["board"] == "icebreaker" and report["device"] == "iCE40UP5K-SG48"
-    assert report["timing_met"] is True and report["fmax_mhz"] >= report["clock_mhz"] == 30.0
+    assert report["timing_met"] is True and report["fmax_mhz"] >= report["clock_mhz"] == 36.0
     assert report["brams"]["available"] == 30 and report["dsps"] == {"used": 8, "available": 8}
     _check_report(out, result, report, family="ice40")
 
