@@ -38,7 +38,7 @@ def test_icebreaker_smoke():
     pcf = files["top.pcf"]
     assert "set_io uart_0__rx__io 6" in pcf and "set_io uart_0__tx__io 9" in pcf
     assert "set_frequency clk12_0__io 12.0" in pcf   # the PLL output's is derived from it
-    assert (config.max_width, config.gaussian, clock_hz) == (1024, 3, 30e6)
+    assert (config.max_width, config.gaussian, clock_hz) == (1024, 3, 36e6)
 
 
 @pytest.mark.parametrize("variant", ["12F", "25F", "45F", "85F"])
@@ -61,8 +61,8 @@ def test_ulx3s_smoke(variant):
 @pytest.mark.parametrize("argv, message", [
     (["--out", "x", "--gaussian", "4"], "argument --gaussian: invalid choice: 4"),
     (["--out", "x", "--clock-mhz", "900"], "An iCE40 PLL cannot make 900 MHz from 12 MHz"),
-    (["--out", "x", "--baud", "50000000"], "Baud rate 50000000 is too high for a 30000000.0 Hz"),
-    (["--out", "x", "--baud", "7000000"], "Baud rate 7000000 is 7.1% off at 30000000.0 Hz"),
+    (["--out", "x", "--baud", "50000000"], "Baud rate 50000000 is too high for a 36000000.0 Hz"),
+    (["--out", "x", "--baud", "7000000"], "Baud rate 7000000 is 2.9% off at 36000000.0 Hz"),
     (["--out", "x", "--max-width", "1"], "max_width must be an integer in 2..65535"),
     ([], "the following arguments are required: --out"),
     (["--out", "FILE/x"], "cannot create"),
