@@ -39,7 +39,7 @@ _YOSYS_ASSERTS = pytest.mark.skip(reason="Yosys 0.71's synth_ecp5 fails an inter
 
 
 def boards(icebreaker, ulx3s, *ulx3s_marks):
-    """Both boards, each with the minutes its case took in the last full run."""
+    """Both boards, each with the minutes its case takes (measured at a load average of about 3)."""
     return [pytest.param("icebreaker", marks=pytest.mark.slow(minutes=icebreaker)),
             pytest.param("ulx3s", marks=[pytest.mark.slow(minutes=ulx3s), *ulx3s_marks])]
 
@@ -87,7 +87,7 @@ def _timed(label, start, **figures):
           + f" ({time.perf_counter() - start:.1f} s in all)")
 
 
-@pytest.mark.parametrize("name", boards(4, 26))
+@pytest.mark.parametrize("name", boards(4, 8))
 def test_board_detector_netlist_is_bit_exact(name, tmp_path):
     family, link, synth_opts = board_design(name)
     detector, config = link.detector, link.config
