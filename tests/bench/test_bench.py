@@ -36,7 +36,10 @@ def _board_report(board, max_width):
     return dict(board=board, device="test", clock_mhz=50.0, fmax_mhz=60.0, timing_met=True,
                 max_width=max_width, gaussian=HarrisConfig.gaussian, luts=used(4000, 5280),
                 ffs=used(3000, 5280), brams=used(20, 30), dsps=used(4, 8),
-                bitstream="top.bin", build_s=60.0)
+                bitstream="top.bin", build_s=60.0,
+                critical_path={"delay_ns": 16.1, "from": "a", "to": "b", "to_input": "data",
+                               "logic_levels": 3, "routing_ns": 9.0},
+                dsp_timing="timed as registers")
 
 
 @pytest.fixture(scope="module")

@@ -39,7 +39,7 @@ _YOSYS_ASSERTS = pytest.mark.skip(reason="Yosys 0.71's synth_ecp5 fails an inter
 
 
 def boards(icebreaker, ulx3s, *ulx3s_marks):
-    """Both boards, each with the minutes its case takes (measured at a load average of about 3)."""
+    """Both boards, each with the minutes its case takes, as measured (for the deal in conftest)."""
     return [pytest.param("icebreaker", marks=pytest.mark.slow(minutes=icebreaker)),
             pytest.param("ulx3s", marks=[pytest.mark.slow(minutes=ulx3s), *ulx3s_marks])]
 
