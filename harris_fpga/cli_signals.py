@@ -8,8 +8,9 @@ through :func:`run_main`, which is all they hold.
 import os
 import signal
 import sys
+import warnings
 
-__all__ = ["run_main"]
+__all__ = ["run_main", "quiet_unbuilt_designs"]
 
 
 def run_main(prog, load):
@@ -50,3 +51,12 @@ def run_main(prog, load):
         # at shutdown would end the process by the signal instead of this status.
         os._exit(130)
     return main()
+
+
+def quiet_unbuilt_designs():
+    """A run cut short leaves a design that was never elaborated; its warning at exit would
+    follow the command's one line. Without Amaranth imported there is no design to warn about.
+    """
+    hdl = sys.modules.get("amaranth.hdl")
+    if hdl is not None:
+        warnings.simplefilter("ignore", hdl.UnusedElaboratable)

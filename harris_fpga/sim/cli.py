@@ -20,8 +20,8 @@ import socket
 import sys
 import threading
 import time
-import warnings
 
+from ..cli_signals import quiet_unbuilt_designs
 from .. import widths as fx
 from ..config import FRONT_END, MAX_PER_CELL, HarrisConfig
 from ..dashboard import VIEWERS, Dashboard, display_available, display_scales
@@ -540,15 +540,6 @@ def _simulate(gray, config, args, backend, progress):
                     progress=progress, vcd=args.vcd, building=_compiling)
 
 
-def _quiet_unbuilt_designs():
-    """A run cut short leaves a design that was never elaborated; its warning at exit would
-    follow the command's one line. Without Amaranth imported there is no design to warn about.
-    """
-    hdl = sys.modules.get("amaranth.hdl")
-    if hdl is not None:
-        warnings.simplefilter("ignore", hdl.UnusedElaboratable)
-
-
 def main(argv=None):
     """Run the command line; returns the exit status."""
     previous = signal.signal(signal.SIGTERM, _terminate)
@@ -560,11 +551,11 @@ def main(argv=None):
         print(f"{PROG}: error: {e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        _quiet_unbuilt_designs()
+        quiet_unbuilt_designs()
         print(f"{PROG}: interrupted; nothing written", file=sys.stderr)
         return 130
     except _Terminated:
-        _quiet_unbuilt_designs()
+        quiet_unbuilt_designs()
         print(f"{PROG}: terminated; nothing written", file=sys.stderr)
         return 143
     finally:
