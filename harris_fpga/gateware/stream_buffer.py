@@ -161,11 +161,16 @@ class StreamBuffer(Stage):
         ahead = [just_ahead] + [Signal(written, name=f"ahead{d}") for d in range(2, lat + 1)]
         here = items[lat]
 
-        # The column read for the pixel at `here`, or a newer one from a pixel ahead.
+        # The column read for the pixel at `here`, or a newer one from a pixel ahead. Whether
+        # each pixel ahead rewrites that column is decided a clock early, into `matches`: the
+        # pixel next at `here` and those that will then be ahead of it are all in registers
+        # already, so the comparisons stay off the path into the output register.
+        matches = Signal(len(ahead))
+        coming = [here] + ahead[:-1]             # ahead of items[lat − 1], once it is `here`
         column = Signal(data.ArrayLayout(self._shape, n - 1))
         latest = lines.r_data
-        for prior in reversed(ahead):            # the nearest pixel ahead wins
-            latest = Mux(prior.live & (prior.x == here.x), prior.word, latest)
+        for d in reversed(range(len(ahead))):    # the nearest pixel ahead wins
+            latest = Mux(matches[d], ahead[d].word, latest)
         m.d.comb += column.eq(latest)
         m.d.comb += [
             lines.r_addr.eq(items[0].x), lines.en.eq(advance),
@@ -177,6 +182,8 @@ class StreamBuffer(Stage):
             m.d.sync += items[0].eq(entry)
             m.d.sync += [items[j].eq(items[j - 1]) for j in range(1, lat + 1)]
             m.d.sync += [ahead[d].eq(ahead[d - 1]) for d in range(1, lat)]
+            m.d.sync += matches.eq(Cat(*(prior.live & (prior.x == items[lat - 1].x)
+                                         for prior in coming)))
 
             # The output register: the column, top row (oldest line) first, zero outside.
             full = [column[k] for k in range(n - 1)] + [here.new]

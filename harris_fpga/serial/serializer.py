@@ -120,7 +120,11 @@ class RecordSerializer(wiring.Component):
         # register (`fetch`), then from the one of the record being sent into the byte on
         # offer (`refill`): the transmitter takes a byte every ten bit times, so the clocks
         # cost nothing, and the multiplexers' depth stays off every other path.
-        sent = self.o.valid & self.o.ready
+        # A byte handed over is acted on a clock later, from the flip-flop `took`: the
+        # transmitter's ready reaches only `valid` here, and the rest of the handshake (the
+        # index, the streams' readies, the CRC) starts from a register of the serializer's own.
+        took = Signal()
+        m.d.sync += took.eq(self.o.valid & self.o.ready)
         is_last = Signal()
         with m.Switch(kind):
             for n, name in enumerate(kinds):
@@ -128,8 +132,8 @@ class RecordSerializer(wiring.Component):
                     m.d.comb += is_last.eq(index == len(records[name]) // 8 - 1)
         m.d.comb += [
             crc16.data.eq(self.o.payload),
-            crc16.valid.eq(sent & (kind != kinds.index("CRC"))),
-            crc16.start.eq(sent & (kind == kinds.index("S")) & (index == 0)),
+            crc16.valid.eq(took & (kind != kinds.index("CRC"))),
+            crc16.start.eq(took & (kind == kinds.index("S")) & (index == 0)),
         ]
 
         with m.If(fetch):
@@ -146,8 +150,9 @@ class RecordSerializer(wiring.Component):
                     with m.Case(n):
                         m.d.sync += self.o.payload.eq(byte)
             m.d.sync += [last.eq(is_last), self.o.valid.eq(1), refill.eq(0)]
-        with m.If(sent):
+        with m.If(self.o.valid & self.o.ready):
             m.d.sync += self.o.valid.eq(0)
+        with m.If(took):
             with m.If(~last):
                 m.d.sync += [index.eq(index + 1), fetch.eq(1)]
             with m.Else():
@@ -189,7 +194,7 @@ class RecordSerializer(wiring.Component):
 
         with m.If(chosen.any()):
             m.d.sync += chosen.eq(0)
-        with m.Elif(~self.o.valid & ~fetch & ~refill):
+        with m.Elif(~self.o.valid & ~took & ~fetch & ~refill):
             m.d.sync += chosen.eq(choice)
 
         def begin(name):
