@@ -10,7 +10,7 @@ import signal
 import sys
 import warnings
 
-__all__ = ["run_main", "quiet_unbuilt_designs"]
+__all__ = ["run_main", "quiet_cut_short"]
 
 
 def run_main(prog, load):
@@ -53,10 +53,15 @@ def run_main(prog, load):
     return main()
 
 
-def quiet_unbuilt_designs():
-    """A run cut short leaves a design that was never elaborated; its warning at exit would
-    follow the command's one line. Without Amaranth imported there is no design to warn about.
+def quiet_cut_short():
+    """Keep a run cut short to the command's one line.
+
+    The design was never elaborated, and Amaranth warns of it at exit; the simulator's
+    testbenches were stopped inside their coroutines, and closing them when they are collected
+    fails ("aclose(): asynchronous generator is already running"), which Python reports through
+    ``sys.unraisablehook``. Neither says anything about the run, and both would follow the line.
     """
     hdl = sys.modules.get("amaranth.hdl")
     if hdl is not None:
         warnings.simplefilter("ignore", hdl.UnusedElaboratable)
+    sys.unraisablehook = lambda unraisable: None

@@ -28,7 +28,7 @@ import numpy as np
 import serial
 from tqdm import tqdm
 
-from ..cli_signals import quiet_unbuilt_designs
+from ..cli_signals import quiet_cut_short
 from ..config import FRONT_END, HarrisConfig
 from ..image import ImageError, load_gray
 from ..model import harris_sequence, primed_threshold
@@ -197,7 +197,7 @@ def main(argv=None):
     try:
         return _main(argv)
     except KeyboardInterrupt:
-        quiet_unbuilt_designs()
+        quiet_cut_short()
         print(f"{_arguments().prog}: interrupted; nothing written", file=sys.stderr)
         return 130
 

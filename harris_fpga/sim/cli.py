@@ -21,7 +21,7 @@ import sys
 import threading
 import time
 
-from ..cli_signals import quiet_unbuilt_designs
+from ..cli_signals import quiet_cut_short
 from .. import widths as fx
 from ..config import FRONT_END, MAX_PER_CELL, HarrisConfig
 from ..dashboard import VIEWERS, Dashboard, display_available, display_scales
@@ -551,11 +551,11 @@ def main(argv=None):
         print(f"{PROG}: error: {e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        quiet_unbuilt_designs()
+        quiet_cut_short()
         print(f"{PROG}: interrupted; nothing written", file=sys.stderr)
         return 130
     except _Terminated:
-        quiet_unbuilt_designs()
+        quiet_cut_short()
         print(f"{PROG}: terminated; nothing written", file=sys.stderr)
         return 143
     finally:
