@@ -42,7 +42,7 @@ from .netlist import read_netlist
 from .toolchain import use_yowasp_where_missing
 
 __all__ = ["GateLevelNetlist", "DetectorNetlist", "LinkNetlist", "GateLevelFrame", "synthesize",
-           "yosys_share"]
+           "synthesize_netlist", "yosys_share"]
 
 #: Family → Yosys's synthesis command.
 _SYNTH = {"ice40": "synth_ice40", "ecp5": "synth_ecp5"}
@@ -119,14 +119,14 @@ def _yosys():
     return os.environ.get("YOSYS", "yosys")
 
 
-def synthesize(design, *, family, synth_opts=(), out_dir):
-    """Synthesise ``design`` for ``family`` and write its gate-level Verilog.
+def synthesize_netlist(top, *, family, synth_opts=(), out_dir):
+    """Synthesise any component as a board's synthesis maps it, as the module ``netlist``.
 
     Parameters
     ----------
-    design : HarrisDetector or SerialDetector
-        Built as the board builds it: the detector with its DSP budget, multiplier and line
-        memory, or the whole UART board top with the board's clock, baud and receive buffer.
+    top : Elaboratable
+        The top of the netlist; its ports (and ``clk``, ``rst`` for an implicit ``sync``
+        domain) are the module's.
     family : str
         ``"ice40"`` or ``"ecp5"``.
     synth_opts : sequence of str
@@ -137,7 +137,8 @@ def synthesize(design, *, family, synth_opts=(), out_dir):
 
     Returns
     -------
-    DetectorNetlist or LinkNetlist
+    float
+        Seconds spent in Yosys.
 
     Raises
     ------
@@ -146,12 +147,6 @@ def synthesize(design, *, family, synth_opts=(), out_dir):
     """
     if family not in _SYNTH:
         raise ValueError(f"family must be one of {', '.join(_SYNTH)}, not {family!r}")
-    if isinstance(design, SerialDetector):
-        top, kind = _LinkTop(design), LinkNetlist
-    elif isinstance(design, HarrisDetector):
-        top, kind = _DetectorTop(design), DetectorNetlist
-    else:
-        raise TypeError(f"design must be a HarrisDetector or a SerialDetector, not {design!r}")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     started = time.perf_counter()
@@ -167,7 +162,32 @@ def synthesize(design, *, family, synth_opts=(), out_dir):
     with open(out / "yosys.log", "w") as log:
         subprocess.run([_yosys(), "-q", "-w", "Ignoring.boxed.module.*abc9_flop", "-p", script],
                        cwd=out, check=True, stdout=log, stderr=subprocess.STDOUT)
-    return kind(out, family, design, synth_s=time.perf_counter() - started)
+    return time.perf_counter() - started
+
+
+def synthesize(design, *, family, synth_opts=(), out_dir):
+    """Synthesise a board's design (:func:`synthesize_netlist`), ready to simulate.
+
+    Parameters
+    ----------
+    design : HarrisDetector or SerialDetector
+        Built as the board builds it: the detector with its DSP budget, multiplier and line
+        memory, or the whole UART board top with the board's clock, baud and receive buffer.
+    family, synth_opts, out_dir
+        As :func:`synthesize_netlist` takes them.
+
+    Returns
+    -------
+    DetectorNetlist or LinkNetlist
+    """
+    if isinstance(design, SerialDetector):
+        top, kind = _LinkTop(design), LinkNetlist
+    elif isinstance(design, HarrisDetector):
+        top, kind = _DetectorTop(design), DetectorNetlist
+    else:
+        raise TypeError(f"design must be a HarrisDetector or a SerialDetector, not {design!r}")
+    synth_s = synthesize_netlist(top, family=family, synth_opts=synth_opts, out_dir=out_dir)
+    return kind(out_dir, family, design, synth_s=synth_s)
 
 
 class GateLevelNetlist:

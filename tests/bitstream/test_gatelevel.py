@@ -11,17 +11,15 @@ with the link's bytes on its rx pin, bit by bit, and its tx pin decoded by the h
 
 import argparse
 import importlib
-import json
 import subprocess
 import time
 
 import numpy as np
 import pytest
 
-from amaranth.back import rtlil
 
-from harris_fpga.bitstream.gatelevel import _yosys, synthesize, yosys_share
-from harris_fpga.bitstream.netlist import unregistered_dsps
+from harris_fpga.bitstream.gatelevel import synthesize, synthesize_netlist, yosys_share
+from harris_fpga.bitstream.netlist import read_netlist, unregistered_dsps
 from harris_fpga.gateware.core import HarrisDetector
 from harris_fpga.gateware.square import LogicSquare
 from harris_fpga.link.protocol import RecordDecoder, StartRecord, encode_frame, pixel_crc
@@ -163,7 +161,7 @@ _SQUARE_BENCH = """
 module bench;
   reg clk = 0, en = 1; reg signed [10:0] x; integer v;
   wire [19:0] p;
-  square dut(.clk(clk), .rst(1'b0), .x(x), .en(en), .p(p));
+  netlist dut(.clk(clk), .rst(1'b0), .x(x), .en(en), .p(p));
   initial begin
     for (v = -1023; v < 1023 + %(latency)d; v = v + 1) begin
       x = v; #1 clk = 1; #1 clk = 0;
@@ -181,15 +179,9 @@ def test_logic_square_netlist_squares_every_gradient(tmp_path):
     tables in block RAM, whose initial contents are what a wrong mapping gets wrong.
     """
     family, _, synth_opts = board_design("icebreaker")
-    (tmp_path / "square.il").write_text(rtlil.convert(LogicSquare(), name="square"))
-    script = "; ".join(["read_rtlil square.il",
-                        f"synth_ice40 {' '.join(synth_opts)} -top square",
-                        "tee -q -o stat.json stat -json", "delete t:$scopeinfo",
-                        "write_verilog -noattr square.v"])
-    subprocess.run([_yosys(), "-q", "-p", script], cwd=tmp_path, check=True,
-                   capture_output=True)
-    cells = json.loads((tmp_path / "stat.json").read_text())["modules"]["\\square"]
-    assert cells["num_cells_by_type"].get("SB_RAM40_4K") == 3
+    synthesize_netlist(LogicSquare(), family=family, synth_opts=synth_opts, out_dir=tmp_path)
+    cells = [cell["type"] for cell in read_netlist(tmp_path / "netlist.json")["cells"].values()]
+    assert cells.count("SB_RAM40_4K") == 3
 
     (tmp_path / "bench.v").write_text(_SQUARE_BENCH % {"latency": LogicSquare.latency})
     exe, env, _ = _verilator()
@@ -198,7 +190,7 @@ def test_logic_square_netlist_squares_every_gradient(tmp_path):
                     "-Wno-lint", "-Wno-style", "-DNO_ICE40_DEFAULT_ASSIGNMENTS",
                     "--top-module", "bench", "-o", "bench", "-MAKEFLAGS",
                     "OPT_FAST=-O1 OPT_SLOW=-O1 OPT_GLOBAL=-O1",
-                    "bench.v", "square.v", str(models)],
+                    "bench.v", "netlist.v", str(models)],
                    cwd=tmp_path, env=env, check=True, capture_output=True)
     done = subprocess.run([str(tmp_path / "obj_dir" / "bench")], capture_output=True,
                           text=True, check=True)
