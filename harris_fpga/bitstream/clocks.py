@@ -7,7 +7,7 @@ output is closest to the request, within each family's documented VCO and phase-
 from dataclasses import dataclass
 
 from amaranth.hdl import ClockDomain, ClockSignal, Signal
-from amaranth.lib.cdc import ResetSynchronizer
+from amaranth.lib.cdc import FFSynchronizer, ResetSynchronizer
 
 __all__ = ["ICE40PLL", "ECP5PLL", "ice40_pll", "ecp5_pll", "pll_domain"]
 
@@ -137,9 +137,15 @@ def pll_domain(m, clk, lock, *, hold_cycles):
     m.domains.sync = sync = ClockDomain("sync")
     m.domains.pll_por = ClockDomain("pll_por", reset_less=True, local=True)
     m.d.comb += [sync.clk.eq(clk), ClockSignal("pll_por").eq(clk)]
+    # The lock output is asynchronous to the clock, so it is synchronised before use. On the
+    # iCE40 every cell that reads it is also pinned beside the PLL (nextpnr routes LOCK through
+    # logic in the tile next to it), and cells there with clock enables and resets of their
+    # own could leave no legal placement: the synchroniser's first flip-flop is its one reader.
+    locked = Signal()
+    m.submodules.lock_sync = FFSynchronizer(lock, locked, o_domain="pll_por")
     timer = Signal(range(hold_cycles + 1))
     ready = Signal()
-    with m.If(~lock):
+    with m.If(~locked):
         m.d.pll_por += [timer.eq(0), ready.eq(0)]
     with m.Elif(timer == hold_cycles):
         m.d.pll_por += ready.eq(1)
