@@ -187,6 +187,12 @@ def _phone(bench):
                     "a-phone-photo-through-the-main-command", table(bench["phone"]).rstrip())
 
 
+def _units(bench):
+    from .units import table
+    return _section("Cells by unit", "cells-by-unit",
+                    table(bench["units"]) or "Not measured in this run (`--tiny`).")
+
+
 def _pysim_rate(bench):
     from .pysim_rate import table
     return _section("Amaranth simulator rate behind the engine choice",
@@ -364,7 +370,8 @@ def render(bench, *, boards_dir):
         Where board reports were looked for, named when there are none.
     """
     return "\n\n".join([
-        _header(bench), _throughput(bench), _boards(bench, boards_dir), _comparison(bench),
+        _header(bench), _throughput(bench), _boards(bench, boards_dir), _units(bench),
+        _comparison(bench),
         _speed(bench), _pysim_rate(bench), _phone(bench), _agreement(bench),
         _localisation(bench["quality"]), _repeatability(bench["quality"]),
         _coverage(bench["quality"]), _settling(bench["quality"])]) + "\n"

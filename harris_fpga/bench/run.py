@@ -21,6 +21,7 @@ from .quality import quality
 from .quoted import SEED_ESTIMATE, VITIS_CORNER_HARRIS
 from .speed import measure_compile, measure_speed
 from .throughput import design_for, measure_throughput
+from .units import measure_units
 from .video import VIDEO_MODES, frame_rates
 
 __all__ = ["SCHEMA_VERSION", "Plan", "plan", "run_bench"]
@@ -198,6 +199,8 @@ def run_bench(out_dir, plan, log):
         if "error" not in board:
             board["frame_rates"] = _board_frame_rates(board, log)
     result["boards"] = boards
+    # Seconds of synthesis a board, which a --tiny run (whose figures mean nothing) skips.
+    result["units"] = measure_units(log, boards=() if plan.tiny else ("icebreaker",))
     result["video_modes"] = {f"{w}x{h}": dict(total=[t[0], t[1]], standard=t[2])
                              for (w, h), t in VIDEO_MODES.items()}
     result["comparison"] = _comparison(result["throughput"], boards)

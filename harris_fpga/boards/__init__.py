@@ -4,3 +4,23 @@ One module per board, each runnable (``python -m harris_fpga.boards.icebreaker -
 or ``python boards/icebreaker.py`` in a checkout); :mod:`harris_fpga.bitstream` is the build
 flow they share.
 """
+
+import argparse
+import importlib
+
+__all__ = ["board_design"]
+
+
+def board_design(name):
+    """The UART top as board ``name``'s build makes it with its defaults.
+
+    Returns
+    -------
+    (str, SerialDetector, tuple of str)
+        The FPGA family (``"ice40"``, ``"ecp5"``), the design inside the board's pins and PLL,
+        and the board's extra ``synth_*`` options.
+    """
+    module = importlib.import_module(f"{__name__}.{name}")
+    args = argparse.Namespace(**module.DEFAULTS, variant=getattr(module, "DEFAULT_VARIANT", None))
+    platform, top, _config, _ = module.make_top(args)
+    return platform.family.lower(), top.link, tuple(module.SYNTH_OPTS)

@@ -9,8 +9,6 @@ frames back to back whose budget carries a threshold from one to the next; the U
 with the link's bytes on its rx pin, bit by bit, and its tx pin decoded by the host protocol.
 """
 
-import argparse
-import importlib
 import subprocess
 import time
 
@@ -20,6 +18,7 @@ import pytest
 
 from harris_fpga.bitstream.gatelevel import synthesize, synthesize_netlist, yosys_share
 from harris_fpga.bitstream.netlist import read_netlist, unregistered_dsps
+from harris_fpga.boards import board_design
 from harris_fpga.gateware.core import HarrisDetector
 from harris_fpga.gateware.square import LogicSquare
 from harris_fpga.link.protocol import RecordDecoder, StartRecord, encode_frame, pixel_crc
@@ -44,18 +43,6 @@ def boards(icebreaker, ulx3s, *ulx3s_marks):
 
 #: Family → the DSP block Yosys maps a multiplier to.
 DSP = {"ice40": "SB_MAC16", "ecp5": "MULT18X18D"}
-
-
-def board_design(name):
-    """The board top as the board's build makes it with its defaults: (family, board top,
-    synth options).
-    """
-    module = importlib.import_module(f"harris_fpga.boards.{name}")
-    args = argparse.Namespace(**module.DEFAULTS,
-                              variant=getattr(module, "DEFAULT_VARIANT", None))
-    platform, top, config, _ = module.make_top(args)
-    assert top.link.config == config
-    return platform.family.lower(), top.link, module.SYNTH_OPTS
 
 
 def frame_cases(config):
