@@ -118,7 +118,7 @@ def ecp5_pll(f_in, f_out):
     return ECP5PLL(f_in, clki_div, clkfb_div, clkop_div)
 
 
-def pll_domain(m, clk, lock, *, hold_cycles):
+def pll_domain(m, clk, lock, *, hold_cycles, async_reset=False):
     """Make ``sync`` from a PLL output, in reset until the PLL locks and ``hold_cycles`` after.
 
     The hold also covers the iCE40 block RAMs, which read as zero for a few microseconds after
@@ -132,15 +132,20 @@ def pll_domain(m, clk, lock, *, hold_cycles):
     lock : Signal
         The PLL's lock output.
     hold_cycles : int
-
+    async_reset : bool
+        Whether ``sync``'s flip-flops take the reset asynchronously. An iCE40 flip-flop's
+        synchronous reset acts only while its clock enable is high, so Yosys ORs a synchronous
+        reset into the enable logic of every flip-flop with both: the reset net then reaches
+        LUT inputs all over the device, off the global network, and that logic sits on the
+        enables' paths. An asynchronous reset goes to the flip-flops' reset pins alone; it is
+        still asserted and released in step with ``clk``, by the synchroniser.
     """
-    m.domains.sync = sync = ClockDomain("sync")
+    m.domains.sync = sync = ClockDomain("sync", async_reset=async_reset)
     m.domains.pll_por = ClockDomain("pll_por", reset_less=True, local=True)
     m.d.comb += [sync.clk.eq(clk), ClockSignal("pll_por").eq(clk)]
     # The lock output is asynchronous to the clock, so it is synchronised before use. On the
-    # iCE40 every cell that reads it is also pinned beside the PLL (nextpnr routes LOCK through
-    # logic in the tile next to it), and cells there with clock enables and resets of their
-    # own could leave no legal placement: the synchroniser's first flip-flop is its one reader.
+    # iCE40 that also leaves the synchroniser's first flip-flop the one cell that nextpnr pins
+    # beside the PLL (it routes LOCK through the logic tile next to it), not every reader.
     locked = Signal()
     m.submodules.lock_sync = FFSynchronizer(lock, locked, o_domain="pll_por")
     timer = Signal(range(hold_cycles + 1))

@@ -77,7 +77,7 @@ class ICEBreakerTop(Elaboratable):
             o_PLLOUTGLOBAL=clk, o_LOCK=lock,
         )
         # nextpnr derives the core clock's constraint from the oscillator's through the PLL.
-        pll_domain(m, clk, lock, hold_cycles=int(15e-6 * self.pll.f_out))
+        pll_domain(m, clk, lock, hold_cycles=int(15e-6 * self.pll.f_out), async_reset=True)
 
         m.submodules.link = link = self.link
         uart = platform.request("uart", 0, dir={"rx": "-", "tx": "-"})

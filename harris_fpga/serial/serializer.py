@@ -136,13 +136,17 @@ class RecordSerializer(wiring.Component):
             crc16.start.eq(took & (kind == kinds.index("S")) & (index == 0)),
         ]
 
+        # Every record's byte at `index` is taken each clock, with no enable: `refill` reads the
+        # bytes taken in the clock of `fetch`, when `index` had its new value.
+        for name, byte in zip(kinds, fetched):
+            value = records[name]
+            with m.Switch(index):
+                for i in range(1, len(value) // 8):
+                    with m.Case(i):
+                        m.d.sync += byte.eq(value[8 * i:8 * i + 8])
+                with m.Default():
+                    m.d.sync += byte.eq(value[:8])
         with m.If(fetch):
-            for name, byte in zip(kinds, fetched):
-                value = records[name]
-                with m.Switch(index):
-                    for i in range(len(value) // 8):
-                        with m.Case(i):
-                            m.d.sync += byte.eq(value[8 * i:8 * i + 8])
             m.d.sync += [fetch.eq(0), refill.eq(1)]
         with m.If(refill):
             with m.Switch(kind):
