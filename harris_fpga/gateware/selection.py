@@ -154,10 +154,15 @@ class GridSelection(wiring.Component):
         last_x = [Signal(COORD, name=f"last_x{b}") for b in range(2)]
         last_y = [Signal(COORD, name=f"last_y{b}") for b in range(2)]
 
+        # The fill path moves unless a corner passing straight through finds the output
+        # register taken. `advance` enables every fill register and the fill bank's read, so
+        # it is a flip-flop, worked out a clock ahead (`advance_next`, below); that clock
+        # knows the output register's next state but not the ready it will meet, so the fill
+        # waits on an output register taken even if it is being read.
         out_free = ~self.o.valid | self.o.ready
-        stall = fw.valid & fw.bypass & ~out_free
+        bypass = fw.valid & fw.bypass
+        advance = Signal(init=1)
         hazard = Signal()
-        advance = ~stall
         p = self.i.payload
         m.d.comb += self.i.ready.eq(advance & ~hazard & ~claimed.bit_select(bank, 1))
         take = self.i.valid & self.i.ready
@@ -239,9 +244,14 @@ class GridSelection(wiring.Component):
             m.d.sync += [word_.eq(newer) for word_, newer in zip(hist_word, [fw_word, *hist_word])]
             m.d.sync += [pixel.eq(newer) for pixel, newer in zip(hist, [fw, *hist])]
 
+        # `full` and the emitter's bank as they will be next clock, for the memories' enables.
+        full_next = Signal(2)
+        e_bank_next = Signal()
+        m.d.comb += full_next.eq(full)
+        m.d.sync += full.eq(full_next)
         with m.If(fw.valid & fw.band_end & advance):
             with m.If(~self.all_maxima | fw.eof):
-                m.d.sync += full.bit_select(fw.bank, 1).eq(1)
+                m.d.comb += full_next.bit_select(fw.bank, 1).eq(1)
             m.d.sync += last.bit_select(fw.bank, 1).eq(fw.eof)
             for b in range(2):
                 with m.If(fw.bank == b):
@@ -251,6 +261,8 @@ class GridSelection(wiring.Component):
 
         # Emitter.
         e_bank = Signal()
+        m.d.comb += e_bank_next.eq(e_bank)
+        m.d.sync += e_bank.eq(e_bank_next)
         e_col = Signal(range(cols + 1))
         e_x = Signal(COORD)
         e_word = Signal(word)
@@ -269,7 +281,8 @@ class GridSelection(wiring.Component):
                     m.d.sync += [e_col.eq(0), e_x.eq(0)]
                     m.next = "SCAN"
                 with m.Elif(full.bit_select(~e_bank, 1)):
-                    m.d.sync += [e_bank.eq(~e_bank), e_col.eq(0), e_x.eq(0)]
+                    m.d.comb += e_bank_next.eq(~e_bank)
+                    m.d.sync += [e_col.eq(0), e_x.eq(0)]
                     m.next = "SCAN"
             # The emitter reads its bank at e_col on every clock; the word comes `lat` clocks
             # after SCAN.
@@ -315,31 +328,39 @@ class GridSelection(wiring.Component):
                         e_record.eof.eq(1),
                     ]
                     with m.If(e_taken):
-                        m.d.sync += [full.bit_select(e_bank, 1).eq(0),
-                                     claimed.bit_select(e_bank, 1).eq(0), e_bank.eq(~e_bank)]
+                        m.d.comb += [full_next.bit_select(e_bank, 1).eq(0), e_bank_next.eq(~e_bank)]
+                        m.d.sync += claimed.bit_select(e_bank, 1).eq(0)
                         m.next = "IDLE"
                 with m.Else():
-                    m.d.sync += [full.bit_select(e_bank, 1).eq(0),
-                                 claimed.bit_select(e_bank, 1).eq(0), e_bank.eq(~e_bank)]
+                    m.d.comb += [full_next.bit_select(e_bank, 1).eq(0), e_bank_next.eq(~e_bank)]
+                    m.d.sync += claimed.bit_select(e_bank, 1).eq(0)
                     m.next = "IDLE"
 
-        # Memory ports: the emitter owns the bank it is emitting, the fill path the other.
-        emitting = Signal()
-        m.d.comb += emitting.eq(full.bit_select(e_bank, 1))
+        # The output register next clock, and the fill's register before it.
+        advance_next = Signal()
+        o_valid_next = Mux(out_free, (bypass & advance) | (e_offer & ~bypass), self.o.valid)
+        m.d.comb += advance_next.eq(~(Mux(advance, fm.valid & fm.bypass, bypass) & o_valid_next))
+        m.d.sync += advance.eq(advance_next)
+
+        # Memory ports: the emitter owns the bank it is emitting, the fill path the other. The
+        # owner and the read's enable are flip-flops, set from the next clock's state.
+        mine = Signal(2)
+        read_en = Signal(2, init=0b11)
         for b, mem in enumerate(banks):
-            mine = emitting & (e_bank == b)
-            with m.If(mine):
-                m.d.comb += [mem.r_addr.eq(e_col), mem.en.eq(1),
+            mine_next = full_next.bit_select(e_bank_next, 1) & (e_bank_next == b)
+            m.d.sync += [mine[b].eq(mine_next), read_en[b].eq(mine_next | advance_next)]
+            m.d.comb += mem.en.eq(read_en[b])
+            with m.If(mine[b]):
+                m.d.comb += [mem.r_addr.eq(e_col),
                              mem.w_addr.eq(e_col), mem.we.eq(e_clear), mem.w_data.eq(0)]
             with m.Else():
-                m.d.comb += [mem.r_addr.eq(col), mem.en.eq(advance),
+                m.d.comb += [mem.r_addr.eq(col),
                              mem.w_addr.eq(fw.col), mem.w_data.eq(fw_word),
                              mem.we.eq(fw_write & (fw.bank == b))]
 
         # Output register: a corner passing straight through, else the emitter's record.
-        bypass = fw.valid & fw.bypass
         with m.If(out_free):
-            m.d.sync += self.o.valid.eq(bypass | e_offer)
+            m.d.sync += self.o.valid.eq((bypass & advance) | (e_offer & ~bypass))
             with m.If(bypass):
                 m.d.sync += [
                     self.o.payload.x.eq(fw.x),
