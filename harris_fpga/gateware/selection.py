@@ -108,9 +108,20 @@ class GridSelection(wiring.Component):
         cell, k_max, cols = self._cell, self._per_cell, self.columns
         entry = self._entry
         word = data.ArrayLayout(entry, k_max)
+
+        # The words are plain bit vectors seen through the word's layout. A signal of an array
+        # layout also names each of its entries (`fm_old[2]`, …), and Yosys 0.71, reading
+        # ABC's mapping back (abc_ops_reintegrate), names bit 2 of `fm_old` `fm_old[2]` too,
+        # and takes the one for the other: on the ULX3S design synth_ecp5 stopped there on a
+        # failed assertion (`GetSize(conn.first) == GetSize(conn.second)`), and where a single
+        # bit of each meets, it joins the two bits without a word. A plain vector has no
+        # entries' names.
+        def word_signal(name):
+            return word(Signal(word.size, name=name, src_loc_at=1))
+
         banks = []
         for b in range(2):
-            m.submodules[f"bank{b}"] = mem = self._line_memory(word, cols)
+            m.submodules[f"bank{b}"] = mem = self._line_memory(unsigned(word.size), cols)
             banks.append(mem)
         lat = banks[0].latency
         # Stages after the pixel is taken: the read's `lat`, the forwarded word's register,
@@ -132,14 +143,14 @@ class GridSelection(wiring.Component):
             "col": range(cols), "x": COORD, "y": COORD, "band_y": COORD, "entry": entry})
         f = [None] + [Signal(f_layout, name=f"f{j}") for j in range(1, write_stage + 1)]
         fm, fw = f[write_stage - 1], f[write_stage]
-        old = Signal(word)                          # the cell's word, forwarded, at lat + 1
-        fm_old = Signal(word)                       # and at the merge
+        old = word_signal("old")                    # the cell's word, forwarded, at lat + 1
+        fm_old = word_signal("fm_old")              # and at the merge
         fm_gt = Signal(k_max)                       # the comparisons, at the merge
-        fw_word = Signal(word)                      # the merged word, at the write stage
+        fw_word = word_signal("fw_word")            # the merged word, at the write stage
         fw_write = Signal()                         # and whether it changed
         # The words written in the last `lat` clocks (newest first), which a read may have
         # missed, and the pixels of all but the oldest.
-        hist_word = [Signal(word, name=f"hist_word{i}") for i in range(1, lat + 1)]
+        hist_word = [word_signal(f"hist_word{i}") for i in range(1, lat + 1)]
         hist = [Signal(f_layout, name=f"hist{i}") for i in range(1, lat)]
 
         # Emitter state, per bank. A bank is claimed as its last pixel is taken, full once it
@@ -210,7 +221,7 @@ class GridSelection(wiring.Component):
         # The merge: the new corner goes in at the first place it beats, shifting the rest
         # down (entries are sorted, strongest first; empty ones have score 0, below every
         # corner).
-        merged = Signal(word)
+        merged = word_signal("merged")
         for k in range(k_max):
             shifted = fm_old[k - 1] if k else fm.entry
             after_new = fm_gt[k - 1] if k else 0
@@ -231,7 +242,7 @@ class GridSelection(wiring.Component):
             for d, other in enumerate(ahead):
                 m.d.sync += same[d].eq(other.valid & other.cand & (other.bank == here.bank)
                                        & (other.col == here.col))
-        read_word = Signal(word)
+        read_word = word_signal("read_word")
         m.d.comb += read_word.eq(Mux(f[lat].bank, banks[1].r_data, banks[0].r_data))
         forwarded = read_word
         for d in reversed(range(len(ahead))):
@@ -265,7 +276,7 @@ class GridSelection(wiring.Component):
         m.d.sync += e_bank.eq(e_bank_next)
         e_col = Signal(range(cols + 1))
         e_x = Signal(COORD)
-        e_word = Signal(word)
+        e_word = word_signal("e_word")
         e_k = Signal(range(k_max + 1))
         e_offer = Signal()
         e_record = Signal(Corner)
