@@ -31,12 +31,6 @@ from harris_fpga.serial.serializer import board_fields
 from harris_fpga.sim.verilator import _verilator
 from tests.images import crop, extremes
 
-#: Yosys 0.71's ``synth_ecp5`` stops on the ULX3S's UART board top, in abc9's reintegration of
-#: the mapped logic: "Assert `GetSize(conn.first) == GetSize(conn.second)' failed in
-#: kernel/rtlil.cc:2993".
-_YOSYS_ASSERTS = pytest.mark.skip(reason="Yosys 0.71's synth_ecp5 fails an internal assertion "
-                                         "on the ULX3S UART top")
-
 
 def boards(icebreaker, ulx3s, *ulx3s_marks):
     """Both boards, each with the minutes its case takes, as measured (for the deal in conftest)."""
@@ -122,7 +116,7 @@ def test_board_detector_netlist_is_bit_exact(name, tmp_path):
            simulation=simulated)
 
 
-@pytest.mark.parametrize("name", boards(5, 5, _YOSYS_ASSERTS))
+@pytest.mark.parametrize("name", boards(5, 9))
 def test_board_uart_top_netlist_is_bit_exact(name, tmp_path):
     family, link, synth_opts = board_design(name)
     config = link.config
