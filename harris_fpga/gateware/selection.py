@@ -108,9 +108,20 @@ class GridSelection(wiring.Component):
         cell, k_max, cols = self._cell, self._per_cell, self.columns
         entry = self._entry
         word = data.ArrayLayout(entry, k_max)
+
+        # The words are plain bit vectors seen through the word's layout. A signal of an array
+        # layout also names each of its entries (`fm_old[2]`, …), and Yosys 0.71, reading
+        # ABC's mapping back (abc_ops_reintegrate), names bit 2 of `fm_old` `fm_old[2]` too,
+        # and takes the one for the other: on the ULX3S design synth_ecp5 stopped there on a
+        # failed assertion (`GetSize(conn.first) == GetSize(conn.second)`), and where a single
+        # bit of each meets, it joins the two bits without a word. A plain vector has no
+        # entries' names.
+        def word_signal(name):
+            return word(Signal(word.size, name=name, src_loc_at=1))
+
         banks = []
         for b in range(2):
-            m.submodules[f"bank{b}"] = mem = self._line_memory(word, cols)
+            m.submodules[f"bank{b}"] = mem = self._line_memory(unsigned(word.size), cols)
             banks.append(mem)
         lat = banks[0].latency
         # Stages after the pixel is taken: the read's `lat`, the forwarded word's register,
@@ -132,14 +143,14 @@ class GridSelection(wiring.Component):
             "col": range(cols), "x": COORD, "y": COORD, "band_y": COORD, "entry": entry})
         f = [None] + [Signal(f_layout, name=f"f{j}") for j in range(1, write_stage + 1)]
         fm, fw = f[write_stage - 1], f[write_stage]
-        old = Signal(word)                          # the cell's word, forwarded, at lat + 1
-        fm_old = Signal(word)                       # and at the merge
+        old = word_signal("old")                    # the cell's word, forwarded, at lat + 1
+        fm_old = word_signal("fm_old")              # and at the merge
         fm_gt = Signal(k_max)                       # the comparisons, at the merge
-        fw_word = Signal(word)                      # the merged word, at the write stage
+        fw_word = word_signal("fw_word")            # the merged word, at the write stage
         fw_write = Signal()                         # and whether it changed
         # The words written in the last `lat` clocks (newest first), which a read may have
         # missed, and the pixels of all but the oldest.
-        hist_word = [Signal(word, name=f"hist_word{i}") for i in range(1, lat + 1)]
+        hist_word = [word_signal(f"hist_word{i}") for i in range(1, lat + 1)]
         hist = [Signal(f_layout, name=f"hist{i}") for i in range(1, lat)]
 
         # Emitter state, per bank. A bank is claimed as its last pixel is taken, full once it
@@ -154,10 +165,15 @@ class GridSelection(wiring.Component):
         last_x = [Signal(COORD, name=f"last_x{b}") for b in range(2)]
         last_y = [Signal(COORD, name=f"last_y{b}") for b in range(2)]
 
+        # The fill path moves unless a corner passing straight through finds the output
+        # register taken. `advance` enables every fill register and the fill bank's read, so
+        # it is a flip-flop, worked out a clock ahead (`advance_next`, below); that clock
+        # knows the output register's next state but not the ready it will meet, so the fill
+        # waits on an output register taken even if it is being read.
         out_free = ~self.o.valid | self.o.ready
-        stall = fw.valid & fw.bypass & ~out_free
+        bypass = fw.valid & fw.bypass
+        advance = Signal(init=1)
         hazard = Signal()
-        advance = ~stall
         p = self.i.payload
         m.d.comb += self.i.ready.eq(advance & ~hazard & ~claimed.bit_select(bank, 1))
         take = self.i.valid & self.i.ready
@@ -205,7 +221,7 @@ class GridSelection(wiring.Component):
         # The merge: the new corner goes in at the first place it beats, shifting the rest
         # down (entries are sorted, strongest first; empty ones have score 0, below every
         # corner).
-        merged = Signal(word)
+        merged = word_signal("merged")
         for k in range(k_max):
             shifted = fm_old[k - 1] if k else fm.entry
             after_new = fm_gt[k - 1] if k else 0
@@ -226,7 +242,7 @@ class GridSelection(wiring.Component):
             for d, other in enumerate(ahead):
                 m.d.sync += same[d].eq(other.valid & other.cand & (other.bank == here.bank)
                                        & (other.col == here.col))
-        read_word = Signal(word)
+        read_word = word_signal("read_word")
         m.d.comb += read_word.eq(Mux(f[lat].bank, banks[1].r_data, banks[0].r_data))
         forwarded = read_word
         for d in reversed(range(len(ahead))):
@@ -239,9 +255,14 @@ class GridSelection(wiring.Component):
             m.d.sync += [word_.eq(newer) for word_, newer in zip(hist_word, [fw_word, *hist_word])]
             m.d.sync += [pixel.eq(newer) for pixel, newer in zip(hist, [fw, *hist])]
 
+        # `full` and the emitter's bank as they will be next clock, for the memories' enables.
+        full_next = Signal(2)
+        e_bank_next = Signal()
+        m.d.comb += full_next.eq(full)
+        m.d.sync += full.eq(full_next)
         with m.If(fw.valid & fw.band_end & advance):
             with m.If(~self.all_maxima | fw.eof):
-                m.d.sync += full.bit_select(fw.bank, 1).eq(1)
+                m.d.comb += full_next.bit_select(fw.bank, 1).eq(1)
             m.d.sync += last.bit_select(fw.bank, 1).eq(fw.eof)
             for b in range(2):
                 with m.If(fw.bank == b):
@@ -251,9 +272,11 @@ class GridSelection(wiring.Component):
 
         # Emitter.
         e_bank = Signal()
+        m.d.comb += e_bank_next.eq(e_bank)
+        m.d.sync += e_bank.eq(e_bank_next)
         e_col = Signal(range(cols + 1))
         e_x = Signal(COORD)
-        e_word = Signal(word)
+        e_word = word_signal("e_word")
         e_k = Signal(range(k_max + 1))
         e_offer = Signal()
         e_record = Signal(Corner)
@@ -269,7 +292,8 @@ class GridSelection(wiring.Component):
                     m.d.sync += [e_col.eq(0), e_x.eq(0)]
                     m.next = "SCAN"
                 with m.Elif(full.bit_select(~e_bank, 1)):
-                    m.d.sync += [e_bank.eq(~e_bank), e_col.eq(0), e_x.eq(0)]
+                    m.d.comb += e_bank_next.eq(~e_bank)
+                    m.d.sync += [e_col.eq(0), e_x.eq(0)]
                     m.next = "SCAN"
             # The emitter reads its bank at e_col on every clock; the word comes `lat` clocks
             # after SCAN.
@@ -315,31 +339,39 @@ class GridSelection(wiring.Component):
                         e_record.eof.eq(1),
                     ]
                     with m.If(e_taken):
-                        m.d.sync += [full.bit_select(e_bank, 1).eq(0),
-                                     claimed.bit_select(e_bank, 1).eq(0), e_bank.eq(~e_bank)]
+                        m.d.comb += [full_next.bit_select(e_bank, 1).eq(0), e_bank_next.eq(~e_bank)]
+                        m.d.sync += claimed.bit_select(e_bank, 1).eq(0)
                         m.next = "IDLE"
                 with m.Else():
-                    m.d.sync += [full.bit_select(e_bank, 1).eq(0),
-                                 claimed.bit_select(e_bank, 1).eq(0), e_bank.eq(~e_bank)]
+                    m.d.comb += [full_next.bit_select(e_bank, 1).eq(0), e_bank_next.eq(~e_bank)]
+                    m.d.sync += claimed.bit_select(e_bank, 1).eq(0)
                     m.next = "IDLE"
 
-        # Memory ports: the emitter owns the bank it is emitting, the fill path the other.
-        emitting = Signal()
-        m.d.comb += emitting.eq(full.bit_select(e_bank, 1))
+        # The output register next clock, and the fill's register before it.
+        advance_next = Signal()
+        o_valid_next = Mux(out_free, (bypass & advance) | (e_offer & ~bypass), self.o.valid)
+        m.d.comb += advance_next.eq(~(Mux(advance, fm.valid & fm.bypass, bypass) & o_valid_next))
+        m.d.sync += advance.eq(advance_next)
+
+        # Memory ports: the emitter owns the bank it is emitting, the fill path the other. The
+        # owner and the read's enable are flip-flops, set from the next clock's state.
+        mine = Signal(2)
+        read_en = Signal(2, init=0b11)
         for b, mem in enumerate(banks):
-            mine = emitting & (e_bank == b)
-            with m.If(mine):
-                m.d.comb += [mem.r_addr.eq(e_col), mem.en.eq(1),
+            mine_next = full_next.bit_select(e_bank_next, 1) & (e_bank_next == b)
+            m.d.sync += [mine[b].eq(mine_next), read_en[b].eq(mine_next | advance_next)]
+            m.d.comb += mem.en.eq(read_en[b])
+            with m.If(mine[b]):
+                m.d.comb += [mem.r_addr.eq(e_col),
                              mem.w_addr.eq(e_col), mem.we.eq(e_clear), mem.w_data.eq(0)]
             with m.Else():
-                m.d.comb += [mem.r_addr.eq(col), mem.en.eq(advance),
+                m.d.comb += [mem.r_addr.eq(col),
                              mem.w_addr.eq(fw.col), mem.w_data.eq(fw_word),
                              mem.we.eq(fw_write & (fw.bank == b))]
 
         # Output register: a corner passing straight through, else the emitter's record.
-        bypass = fw.valid & fw.bypass
         with m.If(out_free):
-            m.d.sync += self.o.valid.eq(bypass | e_offer)
+            m.d.sync += self.o.valid.eq((bypass & advance) | (e_offer & ~bypass))
             with m.If(bypass):
                 m.d.sync += [
                     self.o.payload.x.eq(fw.x),
