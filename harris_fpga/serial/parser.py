@@ -160,6 +160,9 @@ class FrameParser(wiring.Component):
         at_eof = Signal()
         width_less1 = Signal(COORD)
         width_is1 = Signal()
+        width_is2 = Signal()
+        cols_is1 = Signal()                     # cols_left == 1, and rows_left == 1: kept
+        rows_is1 = Signal()                     # ready a clock ahead (rule 6)
         status = Signal(_STATUS)
         idle = Signal(range(self._idle_cycles + 1))
         idle_done = Signal()                    # idle == idle_cycles, a clock ahead
@@ -224,13 +227,14 @@ class FrameParser(wiring.Component):
                 self.o.payload.data.eq(value), self.o.payload.eol.eq(at_eol),
                 self.o.payload.eof.eq(at_eof),
                 crc_valid.eq(1),
-                cols_left.eq(cols_left - 1), at_eol.eq(cols_left == 1),
-                at_eof.eq((cols_left == 1) & last_row),
+                cols_left.eq(cols_left - 1), cols_is1.eq(cols_left == 2), at_eol.eq(cols_is1),
+                at_eof.eq(cols_is1 & last_row),
             ]
             with m.If(at_eol):
-                m.d.sync += [cols_left.eq(width_less1), at_eol.eq(width_is1),
-                             at_eof.eq(width_is1 & (rows_left == 1)),
-                             rows_left.eq(rows_left - 1), last_row.eq(rows_left == 1)]
+                m.d.sync += [cols_left.eq(width_less1), cols_is1.eq(width_is2),
+                             at_eol.eq(width_is1), at_eof.eq(width_is1 & rows_is1),
+                             rows_left.eq(rows_left - 1), rows_is1.eq(rows_left == 2),
+                             last_row.eq(rows_is1)]
             with m.If(at["pixels"]):
                 m.d.sync += status.eq(status
                                       | Mux(byte.overrun, STATUS_OVERRUN, 0)
@@ -334,8 +338,11 @@ class FrameParser(wiring.Component):
                               fields.height >= 1,
                               fields.threshold[MAX_THRESHOLD.bit_length():] == 0)),
                 width_less1.eq(fields.width - 1), width_is1.eq(fields.width == 1),
-                cols_left.eq(fields.width - 1), at_eol.eq(fields.width == 1),
-                rows_left.eq(fields.height - 1), last_row.eq(fields.height == 1),
+                width_is2.eq(fields.width == 2),
+                cols_left.eq(fields.width - 1), cols_is1.eq(fields.width == 2),
+                at_eol.eq(fields.width == 1),
+                rows_left.eq(fields.height - 1), rows_is1.eq(fields.height == 2),
+                last_row.eq(fields.height == 1),
                 at_eof.eq((fields.width == 1) & (fields.height == 1)),
             ]
             goto(("check",), "verdict")
