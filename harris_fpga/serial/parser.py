@@ -197,13 +197,23 @@ class FrameParser(wiring.Component):
             self.start.payload.height.eq(fields.height),
         ]
 
-        # The idle timer: cleared or advanced as each state says.
+        # The idle timer: cleared or advanced as each state says. The counter follows a clock
+        # late, from registers, so that the states' conditions stay off its enables (a 48 MHz
+        # build stopped there); `idle_done` is cleared at once, so a timeout never follows a
+        # clear, and comes a clock later than the counter's last step.
         idle_clear = Signal()
         idle_step = Signal()
+        clear_late = Signal()
+        step_late = Signal()
+        m.d.sync += [clear_late.eq(idle_clear), step_late.eq(idle_step)]
+        with m.If(clear_late):
+            m.d.sync += idle.eq(0)
+        with m.Elif(step_late):
+            m.d.sync += idle.eq(idle + 1)
         with m.If(idle_clear):
-            m.d.sync += [idle.eq(0), idle_done.eq(0)]
-        with m.Elif(idle_step):
-            m.d.sync += [idle.eq(idle + 1), idle_done.eq(idle == self._idle_cycles - 1)]
+            m.d.sync += idle_done.eq(0)
+        with m.Elif(step_late & ~clear_late):
+            m.d.sync += idle_done.eq(idle == self._idle_cycles - 1)
 
         # The pixel output register: loaded with the next pixel (a received byte while the
         # frame's pixels come, a zero while it is padded) whenever it is empty. That is a pixel
