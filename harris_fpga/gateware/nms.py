@@ -72,6 +72,8 @@ class NonMaxSuppression(Stage):
         beside = {"west": fx.SCORE, "east": fx.SCORE, "south": fx.SCORE} if neighbours else {}
         self._compared_layout = data.StructLayout({
             "score": fx.SCORE, "taps": taps, "x": range(max_width),
+            # The column the answers' read is for: x + 1, or 0 after the line's last pixel.
+            "read_x": range(max_width),
             # c ≥ n for each later neighbour, and whether it is in the image.
             "ge": unsigned(len(_LATER)), "later_ok": unsigned(len(_LATER)),
             "west_ok": 1, "east_ok": 1, **beside})
@@ -122,20 +124,22 @@ class NonMaxSuppression(Stage):
         col_ok = pmu.o.payload.value.col_ok
         centre = win[1].col[0]
         x = Signal(range(self._max_width))        # the centre's column
+        x_inc = Signal(range(self._max_width + 1), init=1)  # x + 1, kept ready (rule 6)
+        x_next = Mux(pmu.o.payload.eol, 0, x_inc)
         c, compared = stage(m, pmu.o, self._compared_layout, name="compared")
         for k, (dx, dy) in enumerate(_LATER.values()):
             n = win[1 + dx].col[dy]
             ok = win[1 + dx].row_ok[dy] & (col_ok[1 + dx] if dx else 1)
             m.d.comb += [c.ge[k].eq(centre.score >= n.score), c.later_ok[k].eq(ok)]
         m.d.comb += [
-            c.score.eq(centre.score), c.taps.eq(centre.taps), c.x.eq(x),
+            c.score.eq(centre.score), c.taps.eq(centre.taps), c.x.eq(x), c.read_x.eq(x_next),
             c.west_ok.eq(col_ok[0]), c.east_ok.eq(col_ok[2]),
         ]
         if self._neighbours:
             m.d.comb += [c.west.eq(win[0].col[0].score), c.east.eq(win[2].col[0].score),
                          c.south.eq(win[1].col[1].score)]
         with m.If(pmu.o.valid & pmu.o.ready):
-            m.d.sync += x.eq(Mux(pmu.o.payload.eol, 0, x + 1))
+            m.d.sync += [x.eq(x_next), x_inc.eq(x_next + 1)]
 
         # The answers: written at the pixel's column, read one column ahead (see above).
         cv = compared.payload.value
@@ -144,7 +148,7 @@ class NonMaxSuppression(Stage):
         m.d.comb += [
             answers.w_addr.eq(cv.x), answers.w_data.eq(mine),
             answers.we.eq(advance & compared.valid),
-            answers.r_addr.eq(Mux(compared.payload.eol, 0, cv.x + 1)), answers.en.eq(advance),
+            answers.r_addr.eq(cv.read_x), answers.en.eq(advance),
         ]
 
         # Clocks 2 …: the pixel waits for its read with what it has.
