@@ -21,17 +21,18 @@ from ..bitstream.clocks import ice40_pll, pll_domain
 from ..serial.top import SerialDetector
 
 #: Defaults: 1024-pixel lines, the 3×3 window, 3 Mbaud (the FT2232H runs it reliably) and a
-#: 36 MHz core clock (an exact 12 clocks per bit), at which the build has been measured to meet
-#: timing: it reaches 42.81 MHz there, and aimed at 48 MHz (12 MHz × 4; 800×600 at 60 frames/s
-#: with VESA blanking needs 40 MHz) 40.07 MHz, stopped by the line buffers' forwarding
-#: (docs/timing.md). 36 MHz carries 640×480 at 60 frames/s with VESA blanking (25.175 MHz).
+#: 42 MHz core clock (an exact 14 clocks per bit), at which the build has been measured to meet
+#: timing: it reaches 45.73 MHz there. Aimed at 48 MHz (12 MHz × 4) it reaches 42.44 MHz and
+#: aimed at 45 MHz 42.07, each stopped by a path of 4 or 5 logic levels with 17 ns of routing
+#: (docs/timing.md). 42 MHz carries 800×600 at 60 frames/s with VESA blanking (a 40 MHz pixel
+#: clock) and 640×480 at 60 (25.175 MHz).
 #: 1024 rather than 640: the line buffers then fill their block RAMs exactly, so no read-data
 #: multiplexers join part-used RAMs, which costs fewer logic cells; 1280 needs more block RAM
 #: than the UP5K has. The logic squares' tables take the other 12 block RAMs, so the 5×5 window
 #: (10 such squares) does not fit, and neither do the grid selection and the budget unit
 #: (``--cell 32``, ``--budget-unit``), whose memories need block RAM; ``--subpixel`` needs
 #: none, and with the tables in block RAM is untried.
-DEFAULTS = dict(max_width=1024, gaussian=3, clock_mhz=36.0, baud=3_000_000,
+DEFAULTS = dict(max_width=1024, gaussian=3, clock_mhz=42.0, baud=3_000_000,
                 cell=0, per_cell=1, subpixel=False, budget_unit=False)
 
 #: SB_MAC16 blocks on the UP5K.

@@ -38,7 +38,7 @@ def test_icebreaker_smoke():
     pcf = files["top.pcf"]
     assert "set_io uart_0__rx__io 6" in pcf and "set_io uart_0__tx__io 9" in pcf
     assert "set_frequency clk12_0__io 12.0" in pcf   # the PLL output's is derived from it
-    assert (config.max_width, config.gaussian, clock_hz) == (1024, 3, 36e6)
+    assert (config.max_width, config.gaussian, clock_hz) == (1024, 3, 42e6)
 
 
 @pytest.mark.parametrize("variant", ["12F", "25F", "45F", "85F"])
@@ -185,7 +185,7 @@ def _check_report(out, result, report, *, family):
 def test_icebreaker_build_meets_timing(tmp_path):
     out, result, report = _build(tmp_path, "icebreaker")
     assert report["board"] == "icebreaker" and report["device"] == "iCE40UP5K-SG48"
-    assert report["timing_met"] is True and report["fmax_mhz"] >= report["clock_mhz"] == 36.0
+    assert report["timing_met"] is True and report["fmax_mhz"] >= report["clock_mhz"] == 42.0
     assert report["brams"]["available"] == 30 and report["dsps"] == {"used": 8, "available": 8}
     _check_report(out, result, report, family="ice40")
 
