@@ -36,13 +36,26 @@ def run_main(prog, load):
 
     # Noted as well as raised: a library whose C extension is cut short in its import (numpy)
     # can report it as an ImportError instead. A SIGINT that was ignored stays ignored.
+    # Raised where Python can only report it (in a callback of the import system's locks,
+    # say), the interrupt does not stop the imports: it is not reported, and still ends the
+    # command once they are done.
+    report = sys.unraisablehook
+
+    def on_unraisable(unraisable):
+        if not (interrupted and issubclass(unraisable.exc_type, KeyboardInterrupt)):
+            report(unraisable)
+
     watching = signal.getsignal(signal.SIGINT) is signal.default_int_handler
     if watching:
         signal.signal(signal.SIGINT, on_interrupt)
+        sys.unraisablehook = on_unraisable
     try:
         main = load()
         if watching:
             signal.signal(signal.SIGINT, signal.default_int_handler)
+            sys.unraisablehook = report
+        if interrupted:
+            raise KeyboardInterrupt
     except BaseException:
         if not interrupted:
             raise

@@ -61,8 +61,8 @@ def test_ulx3s_smoke(variant):
 @pytest.mark.parametrize("argv, message", [
     (["--out", "x", "--gaussian", "4"], "argument --gaussian: invalid choice: 4"),
     (["--out", "x", "--clock-mhz", "900"], "An iCE40 PLL cannot make 900 MHz from 12 MHz"),
-    (["--out", "x", "--baud", "50000000"], "Baud rate 50000000 is too high for a 36000000.0 Hz"),
-    (["--out", "x", "--baud", "7000000"], "Baud rate 7000000 is 2.9% off at 36000000.0 Hz"),
+    (["--out", "x", "--baud", "50000000"], "Baud rate 50000000 is too high for a 42000000.0 Hz"),
+    (["--out", "x", "--baud", "5000000"], "Baud rate 5000000 is 5.0% off at 42000000.0 Hz"),
     (["--out", "x", "--max-width", "1"], "max_width must be an integer in 2..65535"),
     ([], "the following arguments are required: --out"),
     (["--out", "FILE/x"], "cannot create"),
@@ -181,7 +181,7 @@ def _check_report(out, result, report, *, family):
     assert "Ignoring boxed module" not in result.stdout + result.stderr
 
 
-@pytest.mark.slow(minutes=15)
+@pytest.mark.slow(minutes=3)
 def test_icebreaker_build_meets_timing(tmp_path):
     out, result, report = _build(tmp_path, "icebreaker")
     assert report["board"] == "icebreaker" and report["device"] == "iCE40UP5K-SG48"
@@ -190,7 +190,7 @@ def test_icebreaker_build_meets_timing(tmp_path):
     _check_report(out, result, report, family="ice40")
 
 
-@pytest.mark.slow(minutes=20)
+@pytest.mark.slow(minutes=11)
 def test_ulx3s_build_meets_timing(tmp_path):
     out, result, report = _build(tmp_path, "ulx3s")
     assert report["board"] == "ulx3s" and report["device"] == "LFE5U-85F-BG381"

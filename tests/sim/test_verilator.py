@@ -234,22 +234,28 @@ def test_building_is_announced_only_for_a_compile(tmp_path, monkeypatch):
 
 
 def test_stopped_build_leaves_nothing_and_kills_its_tools(tmp_path):
-    # SIGTERM in the middle of a compile: the command's handler turns it into an exception,
-    # the build's process group is killed and its folders go.
+    # SIGTERM in the middle of a compile, timed from the compile's start (in Verilator, then in
+    # the C++ compiler): the command's handler turns it into an exception, the build's process
+    # group is killed and its folders go.
     script = (
-        "import signal, sys, threading, os\n"
+        "import contextlib, signal, sys, threading, os\n"
         "from harris_fpga import HarrisConfig\n"
         "from harris_fpga.sim.cli import _terminate\n"
         "from harris_fpga.sim.verilator import compile_model\n"
         "signal.signal(signal.SIGTERM, _terminate)\n"
-        "threading.Timer(float(sys.argv[2]), os.kill, (os.getpid(), signal.SIGTERM)).start()\n"
+        "@contextlib.contextmanager\n"
+        "def building():\n"
+        "    timer = threading.Timer(float(sys.argv[2]), os.kill, (os.getpid(), signal.SIGTERM))\n"
+        "    timer.daemon = True\n"
+        "    timer.start()\n"
+        "    yield\n"
         "try:\n"
-        "    compile_model(HarrisConfig(max_width=28), sys.argv[1])\n"
+        "    compile_model(HarrisConfig(max_width=28), sys.argv[1], building=building)\n"
         "except BaseException as e:\n"
         "    print(type(e).__name__)\n")
     temp = tmp_path / "tmp"
     temp.mkdir()
-    for delay in (3.0, 15.0):
+    for delay in (0.5, 4.0):
         cache = tmp_path / f"cache{delay:g}"
         done = subprocess.run([sys.executable, "-c", script, str(cache), str(delay)],
                               capture_output=True, text=True, timeout=600,
