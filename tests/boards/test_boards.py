@@ -70,7 +70,9 @@ def test_ulx3s_smoke(variant):
 def test_board_command_line_errors(argv, message, capsys, tmp_path):
     board = _board("icebreaker")
     (tmp_path / "FILE").write_text("")
-    argv = [str(tmp_path / a) if a.startswith("FILE") else a for a in argv]
+    # Every output folder is under tmp_path, so that an argument that is wrongly accepted
+    # builds there, not in the working directory.
+    argv = [str(tmp_path / a) if a.startswith("FILE") or a == "x" else a for a in argv]
     with pytest.raises(SystemExit) as exit_info:
         board_main(board="icebreaker", make_top=board.make_top, defaults=board.DEFAULTS,
                    argv=argv)
