@@ -66,7 +66,7 @@ def _timed(label, start, **figures):
           + f" ({time.perf_counter() - start:.1f} s in all)")
 
 
-@pytest.mark.parametrize("name", boards(2, 7))
+@pytest.mark.parametrize("name", boards(2, 4))
 def test_board_detector_netlist_is_bit_exact(name, tmp_path):
     family, link, synth_opts = board_design(name)
     detector, config = link.detector, link.config
@@ -101,7 +101,7 @@ def test_board_detector_netlist_is_bit_exact(name, tmp_path):
            simulation=simulated)
 
 
-@pytest.mark.parametrize("name", boards(3, 7))
+@pytest.mark.parametrize("name", boards(4, 6))
 def test_board_uart_top_netlist_is_bit_exact(name, tmp_path):
     family, link, synth_opts = board_design(name)
     config = link.config

@@ -183,7 +183,7 @@ def _check_report(out, result, report, *, family):
     assert "Ignoring boxed module" not in result.stdout + result.stderr
 
 
-@pytest.mark.slow(minutes=3)
+@pytest.mark.slow(minutes=2)
 def test_icebreaker_build_meets_timing(tmp_path):
     out, result, report = _build(tmp_path, "icebreaker")
     assert report["board"] == "icebreaker" and report["device"] == "iCE40UP5K-SG48"
@@ -192,7 +192,7 @@ def test_icebreaker_build_meets_timing(tmp_path):
     _check_report(out, result, report, family="ice40")
 
 
-@pytest.mark.slow(minutes=11)
+@pytest.mark.slow(minutes=10)
 def test_ulx3s_build_meets_timing(tmp_path):
     out, result, report = _build(tmp_path, "ulx3s")
     assert report["board"] == "ulx3s" and report["device"] == "LFE5U-85F-BG381"
