@@ -34,8 +34,6 @@ def run_main(prog, load):
         interrupted.append(signum)
         raise KeyboardInterrupt
 
-    # Noted as well as raised: a library whose C extension is cut short in its import (numpy)
-    # can report it as an ImportError instead. A SIGINT that was ignored stays ignored.
     # Raised where Python can only report it (in a callback of the import system's locks,
     # say), the interrupt does not stop the imports: it is not reported, and still ends the
     # command once they are done.
@@ -45,6 +43,8 @@ def run_main(prog, load):
         if not (interrupted and issubclass(unraisable.exc_type, KeyboardInterrupt)):
             report(unraisable)
 
+    # Noted as well as raised: a library whose C extension is cut short in its import (numpy)
+    # can report it as an ImportError instead. A SIGINT that was ignored stays ignored.
     watching = signal.getsignal(signal.SIGINT) is signal.default_int_handler
     if watching:
         signal.signal(signal.SIGINT, on_interrupt)

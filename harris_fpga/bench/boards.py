@@ -10,7 +10,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-__all__ = ["BOARDS", "REPORT_FIELDS", "RESOURCES", "build_board", "load_reports"]
+__all__ = ["BOARDS", "REPORT_FIELDS", "RESOURCES", "build_board", "load_reports", "log_cause"]
 
 #: Board name -> the module that builds it.
 BOARDS = {"icebreaker": "harris_fpga.boards.icebreaker", "ulx3s": "harris_fpga.boards.ulx3s"}
@@ -44,12 +44,12 @@ def build_board(name, out_dir, log):
     if done.returncode != 0:
         log_path = out_dir / "build.log"
         return dict(board=name, error=f"build failed (exit {done.returncode}): "
-                                      f"{_cause(log_path)}; see {log_path}")
+                                      f"{log_cause(log_path)}; see {log_path}")
     return _read_report(out_dir / "report.json")
 
 
-def _cause(log_path):
-    """The last error line of a failed build's log: what the table says went wrong."""
+def log_cause(log_path):
+    """The last error line of a failed tool's log: what the table says went wrong."""
     lines = [line.strip() for line in Path(log_path).read_text(errors="replace").splitlines()]
     errors = [line for line in lines if line.startswith("ERROR")]
     return (errors or [line for line in lines if line] or ["no output"])[-1]

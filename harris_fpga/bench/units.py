@@ -24,15 +24,14 @@ from pathlib import Path
 
 from ..bitstream.gatelevel import synthesize_netlist
 from ..boards import board_design
+from .boards import log_cause
 
 __all__ = ["CELL_KINDS", "unit_cells", "measure_units", "table"]
 
-#: Family → column → the cell types counted in it; a carry is a carry chain's link beside a
-#: LUT.
+#: Family → column → the prefixes of the cell types counted in it; a carry is a carry chain's
+#: link beside a LUT.
 CELL_KINDS = {
-    "ice40": {"luts": ("SB_LUT4",), "carry": ("SB_CARRY",),
-              "ffs": ("SB_DFF", "SB_DFFE", "SB_DFFSR", "SB_DFFR", "SB_DFFS", "SB_DFFSS",
-                      "SB_DFFRE", "SB_DFFSE", "SB_DFFESR", "SB_DFFESS", "SB_DFFER", "SB_DFFES"),
+    "ice40": {"luts": ("SB_LUT4",), "carry": ("SB_CARRY",), "ffs": ("SB_DFF",),
               "brams": ("SB_RAM40_4K",), "dsps": ("SB_MAC16",)},
 }
 
@@ -69,7 +68,6 @@ def unit_cells(netlist_json, family, *, expand=("detector", "detector.square")):
         top's own cells are under ``""`` and the whole design's under ``"total"``, last.
     """
     kinds = CELL_KINDS[family]
-    column = {cell: name for name, cells in kinds.items() for cell in cells}
     modules = json.loads(Path(netlist_json).read_text())["modules"]
     units = {}
     for name, module in modules.items():
@@ -82,8 +80,9 @@ def unit_cells(netlist_json, family, *, expand=("detector", "detector.square")):
         unit = ".".join(path[:depth])
         counts = units.setdefault(unit, dict.fromkeys(kinds, 0))
         for cell in module["cells"].values():
-            if cell["type"] in column:
-                counts[column[cell["type"]]] += 1
+            for kind, prefixes in kinds.items():
+                if cell["type"].startswith(prefixes):
+                    counts[kind] += 1
     units = dict(sorted(units.items()))
     units["total"] = {kind: sum(c[kind] for c in units.values()) for kind in kinds}
     return units
@@ -108,9 +107,8 @@ def measure_units(log, *, boards=("icebreaker",)):
             try:
                 synthesize_netlist(link, family=family, synth_opts=opts, out_dir=work)
             except subprocess.CalledProcessError:
-                lines = (Path(work) / "yosys.log").read_text(errors="replace").splitlines()
-                cause = next((line for line in reversed(lines) if line.strip()), "no output")
-                out.append(dict(board=board, error=f"Yosys failed: {cause.strip()}"))
+                out.append(dict(board=board,
+                                error=f"Yosys failed: {log_cause(Path(work) / 'yosys.log')}"))
                 continue
             out.append(dict(board=board, family=family, synth_opts=opts,
                             synth_s=time.perf_counter() - started,

@@ -123,8 +123,9 @@ class RecordSerializer(wiring.Component):
         # A byte handed over is acted on a clock later, from the flip-flop `took`: the
         # transmitter's ready reaches only `valid` here, and the rest of the handshake (the
         # index, the streams' readies, the CRC) starts from a register of the serializer's own.
+        sent = self.o.valid & self.o.ready
         took = Signal()
-        m.d.sync += took.eq(self.o.valid & self.o.ready)
+        m.d.sync += took.eq(sent)
         is_last = Signal()
         with m.Switch(kind):
             for n, name in enumerate(kinds):
@@ -154,7 +155,7 @@ class RecordSerializer(wiring.Component):
                     with m.Case(n):
                         m.d.sync += self.o.payload.eq(byte)
             m.d.sync += [last.eq(is_last), self.o.valid.eq(1), refill.eq(0)]
-        with m.If(self.o.valid & self.o.ready):
+        with m.If(sent):
             m.d.sync += self.o.valid.eq(0)
         with m.If(took):
             with m.If(~last):
