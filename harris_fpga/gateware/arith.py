@@ -30,18 +30,19 @@ def shifted_terms(x, c):
 TERMS_PER_CLOCK = 3
 
 
-def tree_depth(count):
-    """Clocks that :func:`sum_stages` takes for ``count`` terms (at least one: the terms are
-    registered even when there is nothing to add).
+def tree_depth(count, per_clock=TERMS_PER_CLOCK):
+    """Clocks that :func:`sum_stages` takes for ``count`` terms, ``per_clock`` added a clock
+    (at least one: the terms are registered even when there is nothing to add).
     """
     depth = 1
-    while count > TERMS_PER_CLOCK ** depth:
+    while count > per_clock ** depth:
         depth += 1
     return depth
 
 
-def sum_stages(m, i, groups, carried=None, *, name, into=None):
-    """Add up each group of terms in registered stages after ``i``, three terms a stage.
+def sum_stages(m, i, groups, carried=None, *, name, into=None, per_clock=TERMS_PER_CLOCK):
+    """Add up each group of terms in registered stages after ``i``, ``per_clock`` terms a
+    stage (three by default).
 
     Parameters
     ----------
@@ -58,6 +59,8 @@ def sum_stages(m, i, groups, carried=None, *, name, into=None):
         The stream to make the last stage, and ``finish(value, sums, carried)`` giving the
         statements that drive its payload's value from the totals (group name → sum) and
         ``carried``, so that the last adders and what follows them share one clock.
+    per_clock : int
+        Terms added in one clock: 2 where one carry chain a clock is all that fits.
 
     Returns
     -------
@@ -67,12 +70,14 @@ def sum_stages(m, i, groups, carried=None, *, name, into=None):
         one-element array under the group's name, and ``carried``.
     """
     terms = {g: list(ts) for g, (ts, _) in groups.items()}
-    depth = max(tree_depth(len(ts)) for ts in terms.values())
+    if not isinstance(per_clock, int) or per_clock < 2:
+        raise ValueError(f"Terms per clock must be an integer of at least 2, not {per_clock!r}")
+    depth = max(tree_depth(len(ts), per_clock) for ts in terms.values())
     source = i
     carry = None if carried is None else carried[0]
     for level in range(depth):
-        added = {g: [_total(ts[k:k + TERMS_PER_CLOCK])
-                     for k in range(0, len(ts), TERMS_PER_CLOCK)] for g, ts in terms.items()}
+        added = {g: [_total(ts[k:k + per_clock])
+                     for k in range(0, len(ts), per_clock)] for g, ts in terms.items()}
         if level == depth - 1 and into is not None:
             out, finish = into
             m.d.comb += finish(register(m, source, out),

@@ -27,8 +27,9 @@ class Gaussian(Stage):
     :class:`~.pmu.PixelManagementUnit`, whose zeroed out-of-line columns are the zero padding.
     Each pass adds the shifted copies of its weighted terms three a clock
     (:func:`~.arith.sum_stages`: one clock for [1 2 1], two for [1 4 6 4 1]'s six terms),
-    the horizontal pass after a clock that registers the unit's window, its totals
-    floor-shifted as they are registered. Both sums are exact; the
+    the horizontal pass after a clock that registers the sums of the window's neighbouring
+    pairs (then weighted by the kernel a size smaller: [1 1], or [1 3 3 1]'s six terms), its
+    totals floor-shifted as they are registered. Both sums are exact; the
     single floor shift is :func:`fixedpoint.g_shift`.
 
     Attributes
@@ -69,9 +70,10 @@ class Gaussian(Stage):
     @staticmethod
     def window_latency(size):
         """Each pass's adder tree, and the horizontal pass's window and its register."""
-        depth = tree_depth(sum(bin(w).count("1") for w in fx.binomial(size)))
-        return (Latency(cycles=2 * depth) + PixelManagementUnit.window_latency(size)
-                + REGISTER)
+        def depth(weights):
+            return tree_depth(sum(bin(w).count("1") for w in weights))
+        return (Latency(cycles=depth(fx.binomial(size)) + depth(fx.binomial(size - 1)))
+                + PixelManagementUnit.window_latency(size) + REGISTER)
 
     @property
     def latency(self):
@@ -104,20 +106,34 @@ class Gaussian(Stage):
         # Horizontal pass over a window of vertical sums.
         m.submodules.pmu = pmu = PixelManagementUnit(self._vsum_layout, cols=self._size)
         wiring.connect(m, vsum, pmu.i)
-        # The window, zeroed outside the line, is registered before it is summed: its mask
-        # is logic on the unit's shift register (docs/timing.md, rule 1).
+        # The window, zeroed outside the line, is registered before it is summed (its mask is
+        # logic on the unit's shift register, docs/timing.md, rule 1) as the sums of its
+        # neighbouring pairs: a binomial kernel is the one a size smaller applied to those,
+        # [1 2 1] to (a, b, c) being [1 1] to (a + b, b + c). Each pair is one carry chain
+        # behind the mask, and [1 2 1] is then two terms, not three.
+        pair_layout = data.StructLayout(
+            {name: _range(name, 2 * self._vbound) for name in _PRODUCTS})
         w, window = stage(m, pmu.o, data.StructLayout({
-            "win": data.ArrayLayout(self._vsum_layout, self._size)}), name="window")
-        m.d.comb += w.win.eq(pmu.o.payload.value.win)
-        win = window.payload.value.win
+            "pairs": data.ArrayLayout(pair_layout, self._size - 1),
+            "taps": self._taps_layout}), name="window")
+        win = pmu.o.payload.value.win
+        m.d.comb += w.taps.eq(win[centre].taps)
+        for j in range(self._size - 1):
+            m.d.comb += [getattr(w.pairs[j], name).eq(getattr(win[j], name)
+                                                       + getattr(win[j + 1], name))
+                         for name in _PRODUCTS]
+        pairs = window.payload.value.pairs
         shift = fx.g_shift(self._size)
 
         def horizontal(out, sums, taps):
             return [getattr(out, "g" + name).eq(sums[name] >> shift) for name in _PRODUCTS] + [
                 out.taps.eq(taps)]
 
+        pair_weights = fx.binomial(self._size - 1)
         sum_stages(
-            m, window, {name: (weighted([getattr(win[j], name) for j in range(self._size)]),
-                              _range(name, self._hbound)) for name in _PRODUCTS},
-            (win[centre].taps, self._taps_layout), name="horizontal", into=(self.o, horizontal))
+            m, window, {name: ([t for j, wt in enumerate(pair_weights)
+                                for t in shifted_terms(getattr(pairs[j], name), wt)],
+                               _range(name, self._hbound)) for name in _PRODUCTS},
+            (window.payload.value.taps, self._taps_layout), name="horizontal",
+            into=(self.o, horizontal))
         return m

@@ -12,6 +12,11 @@ from .stream import Latency, Stage, register, stage
 
 __all__ = ["HarrisExtractor"]
 
+#: Terms of the score added a clock: one carry chain, as two. Three terms (two chains in series
+#: on the iCE40, which has no three-input adder) were the 42 MHz iCEBreaker build's critical
+#: path, 21.9 ns, past the 20.8 ns of 48 MHz.
+_K_TERMS = 2
+
 
 class HarrisExtractor(Stage):
     """``score = gxx·gyy − gxy² − ((k_num·(gxx + gyy)²) >> k_shift)``, in registered stages.
@@ -25,10 +30,10 @@ class HarrisExtractor(Stage):
     1     trace = gxx + gyy; gxx·gyy and gxy² start
     2     (the products' second clock)
     3     det = gxx·gyy − gxy²; trace² (started at 1) is ready
-    4 …   k_num·trace² >> k_shift as k_num·hi + (k_num·lo >> k_shift), with trace² =
-          hi·2^k_shift + lo: the two parts' shifted copies, three a clock
-          (:func:`~.arith.tree_depth`: one clock for the default 13/256), then their sum
-    last  score = det − (k_num·trace² >> k_shift)
+    4 …   with trace² = hi·2^k_shift + lo, the sums det − k_num·hi and k_num·lo, of
+          det and the parts' shifted copies, two terms a clock
+          (:func:`~.arith.tree_depth`: two clocks for the default 13/256)
+    last  score = (det − k_num·hi) − ((k_num·lo) >> k_shift)
     ====  ==========================================================================
 
     Parameters
@@ -73,10 +78,8 @@ class HarrisExtractor(Stage):
 
     @staticmethod
     def score_latency(config):
-        """The products' two clocks and the determinant's, the k term's parts and their sum,
-        then the score.
-        """
-        return Latency(cycles=3 + tree_depth(bin(config.k_num).count("1")) + 2)
+        """The products' two clocks and the determinant's, the two sums, then the score."""
+        return Latency(cycles=3 + tree_depth(1 + bin(config.k_num).count("1"), _K_TERMS) + 1)
 
     @property
     def latency(self):
@@ -114,24 +117,23 @@ class HarrisExtractor(Stage):
         d, dets = stage(m, second, det_layout, name="det")
         m.d.comb += [d.det.eq(ac - bb), d.taps.eq(second.payload.value.taps)]
 
-        # k_num·trace² >> k_shift in two parts, each a shorter carry chain than the whole
-        # product's (36 bits for the default k, too long for a clock on the iCE40): with
-        # trace² = hi·2^s + lo, it is k_num·hi + (k_num·lo >> s), the parts' shifted copies
-        # added three a clock, then the two parts; the determinant waits beside, and the last
-        # clock subtracts.
+        # score = det − k_num·hi − ((k_num·lo) >> s), with trace² = hi·2^s + lo: the k term in
+        # two parts, each a shorter carry chain than the whole product's (36 bits for the
+        # default k, too long for a clock on the iCE40). The determinant and hi's shifted
+        # copies are one sum, lo's copies another, two terms a clock; the last clock subtracts
+        # the second, shifted, from the first. So the determinant is a term, not a value
+        # waiting beside the k term's sum in flip-flops of its own.
         sh = cfg.k_shift
         hi, lo = tt[sh:], tt[:sh]
-        hi_max, lo_max = self._tt_max >> sh, (cfg.k_num * ((1 << sh) - 1)) >> sh
+        hi_max = self._tt_max >> sh
+        det_min, det_max = -fx.G_CROSS_MIN ** 2, fx.G_DIAG_MAX ** 2
+        dv = dets.payload.value
         parts = sum_stages(m, dets, {
-            "hi": (shifted_terms(hi, cfg.k_num), range(cfg.k_num * hi_max + 1)),
+            "big": ([dv.det, *(-t for t in shifted_terms(hi, cfg.k_num))],
+                    range(det_min - cfg.k_num * hi_max, det_max + 1)),
             "lo": (shifted_terms(lo, cfg.k_num), range(cfg.k_num * ((1 << sh) - 1) + 1)),
-        }, (dets.payload.value, det_layout), name="k")
+        }, (dv.taps, self._taps_layout), name="k", per_clock=_K_TERMS)
         pv = parts.payload.value
-        kt = sum_stages(m, parts, {"kt": ([pv.hi[0], pv.lo[0] >> sh],
-                                          range(cfg.k_num * hi_max + lo_max + 1))},
-                        (pv.carried, det_layout), name="kt")
-        kv = kt.payload.value
-        out = register(m, kt, self.o)
-        m.d.comb += [out.score.eq(kv.carried.det - kv.kt[0]),
-                     out.taps.eq(kv.carried.taps)]
+        out = register(m, parts, self.o)
+        m.d.comb += [out.score.eq(pv.big[0] - (pv.lo[0] >> sh)), out.taps.eq(pv.carried)]
         return m

@@ -2,6 +2,9 @@
 records, byte by byte.
 """
 
+import operator
+from functools import reduce
+
 from amaranth.hdl import Cat, Const, Module, Signal, Value
 from amaranth.lib import stream, wiring
 from amaranth.lib.wiring import In, Out
@@ -105,7 +108,10 @@ class RecordSerializer(wiring.Component):
         kinds = list(records)
 
         kind = Signal(range(len(kinds)))
-        index = Signal(range(max(len(value) for value in records.values()) // 8))
+        # The byte's place in its record, one-hot: each record's byte is picked by an AND-OR of
+        # its flip-flops, not by a decoder shared by every record (a 48 MHz build's critical
+        # path ran from a binary index through that decoder into `fetched_E`, 23.5 ns).
+        at = Signal(max(len(value) for value in records.values()) // 8, init=1)
         last = Signal()                          # the byte on offer is its record's last
         fetch = Signal()                         # the next byte is being fetched: step 1
         refill = Signal()                        # and step 2
@@ -122,7 +128,7 @@ class RecordSerializer(wiring.Component):
         # cost nothing, and the multiplexers' depth stays off every other path.
         # A byte handed over is acted on a clock later, from the flip-flop `took`: the
         # transmitter's ready reaches only `valid` here, and the rest of the handshake (the
-        # index, the streams' readies, the CRC) starts from a register of the serializer's own.
+        # byte's place, the streams' readies, the CRC) starts from a register of its own.
         sent = self.o.valid & self.o.ready
         took = Signal()
         m.d.sync += took.eq(sent)
@@ -130,23 +136,19 @@ class RecordSerializer(wiring.Component):
         with m.Switch(kind):
             for n, name in enumerate(kinds):
                 with m.Case(n):
-                    m.d.comb += is_last.eq(index == len(records[name]) // 8 - 1)
+                    m.d.comb += is_last.eq(at[len(records[name]) // 8 - 1])
         m.d.comb += [
             crc16.data.eq(self.o.payload),
             crc16.valid.eq(took & (kind != kinds.index("CRC"))),
-            crc16.start.eq(took & (kind == kinds.index("S")) & (index == 0)),
+            crc16.start.eq(took & (kind == kinds.index("S")) & at[0]),
         ]
 
-        # Every record's byte at `index` is taken each clock, with no enable: `refill` reads the
-        # bytes taken in the clock of `fetch`, when `index` had its new value.
+        # Every record's byte at `at` is taken each clock, with no enable: `refill` reads the
+        # bytes taken in the clock of `fetch`, when `at` had its new value.
         for name, byte in zip(kinds, fetched):
             value = records[name]
-            with m.Switch(index):
-                for i in range(1, len(value) // 8):
-                    with m.Case(i):
-                        m.d.sync += byte.eq(value[8 * i:8 * i + 8])
-                with m.Default():
-                    m.d.sync += byte.eq(value[:8])
+            m.d.sync += byte.eq(reduce(operator.or_, (value[8 * i:8 * i + 8] & at[i].replicate(8)
+                                                      for i in range(len(value) // 8))))
         with m.If(fetch):
             m.d.sync += [fetch.eq(0), refill.eq(1)]
         with m.If(refill):
@@ -159,9 +161,9 @@ class RecordSerializer(wiring.Component):
             m.d.sync += self.o.valid.eq(0)
         with m.If(took):
             with m.If(~last):
-                m.d.sync += [index.eq(index + 1), fetch.eq(1)]
+                m.d.sync += [at.eq(at << 1), fetch.eq(1)]
             with m.Else():
-                m.d.sync += index.eq(0)
+                m.d.sync += at.eq(1)
                 with m.Switch(kind):
                     with m.Case(kinds.index("S")):
                         m.d.comb += self.start.ready.eq(1)
