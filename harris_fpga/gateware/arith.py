@@ -8,11 +8,25 @@ clocks. Every partial sum of a group lies within the bound of the group's total 
 bound is the sum of the terms' magnitudes, as here, so one shape serves every level.
 """
 
+from typing import NamedTuple
+
+from amaranth.hdl import Value
 from amaranth.lib import data
 
 from .stream import register, stage
 
-__all__ = ["TERMS_PER_CLOCK", "shifted_terms", "tree_depth", "sum_stages"]
+__all__ = ["TERMS_PER_CLOCK", "Minus", "shifted_terms", "tree_depth", "sum_stages"]
+
+
+class Minus(NamedTuple):
+    """A term of :func:`sum_stages` that is subtracted.
+
+    Terms of one sign are added, and a clock's sum subtracts the others from them: two negated
+    terms added as such would be three (``−a − b = ~a + ~b + 2``), two carry chains on the
+    iCE40. A partial sum of negated terms only is kept as the magnitude, and subtracted later.
+    """
+
+    value: Value
 
 
 def shifted_terms(x, c):
@@ -49,8 +63,9 @@ def sum_stages(m, i, groups, carried=None, *, name, into=None, per_clock=TERMS_P
     m : Module
     i : stream
         The framed stream whose payload the terms and ``carried`` are computed from.
-    groups : dict[str, (list of Value, ShapeLike)]
-        Group name → its terms and the shape that holds its total (and so every partial sum).
+    groups : dict[str, (list of Value or Minus, ShapeLike)]
+        Group name → its terms, at least one of them added, and the shape that holds its
+        total (and so every partial sum, and every sum of its subtracted terms).
     carried : (Value, ShapeLike) or None
         A value passed along unchanged beside the sums (taps, a result waiting for them).
     name : str
@@ -70,6 +85,9 @@ def sum_stages(m, i, groups, carried=None, *, name, into=None, per_clock=TERMS_P
         one-element array under the group's name, and ``carried``.
     """
     terms = {g: list(ts) for g, (ts, _) in groups.items()}
+    for g, ts in terms.items():
+        if all(isinstance(t, Minus) for t in ts):
+            raise ValueError(f"Group {g!r} must have a term that is added")
     if not isinstance(per_clock, int) or per_clock < 2:
         raise ValueError(f"Terms per clock must be an integer of at least 2, not {per_clock!r}")
     depth = max(tree_depth(len(ts), per_clock) for ts in terms.values())
@@ -88,10 +106,12 @@ def sum_stages(m, i, groups, carried=None, *, name, into=None, per_clock=TERMS_P
             fields["carried"] = carried[1]
         value, level_out = stage(m, source, data.StructLayout(fields), name=f"{name}{level}")
         for g, sums in added.items():
-            m.d.comb += [getattr(value, g)[k].eq(t) for k, t in enumerate(sums)]
+            m.d.comb += [getattr(value, g)[k].eq(t.value if isinstance(t, Minus) else t)
+                         for k, t in enumerate(sums)]
         if carried is not None:
             m.d.comb += value.carried.eq(carry)
-        terms = {g: [getattr(level_out.payload.value, g)[k] for k in range(len(added[g]))]
+        terms = {g: [Minus(kept) if isinstance(t, Minus) else kept
+                     for t, kept in zip(added[g], getattr(level_out.payload.value, g))]
                  for g in groups}
         if carried is not None:
             carry = level_out.payload.value.carried
@@ -100,7 +120,13 @@ def sum_stages(m, i, groups, carried=None, *, name, into=None, per_clock=TERMS_P
 
 
 def _total(terms):
-    result = terms[0]
-    for term in terms[1:]:
+    added = [t for t in terms if not isinstance(t, Minus)]
+    subtracted = [t.value for t in terms if isinstance(t, Minus)]
+    if not added:
+        return Minus(_total(subtracted))
+    result = added[0]
+    for term in added[1:]:
         result = result + term
+    for term in subtracted:
+        result = result - term
     return result

@@ -145,8 +145,10 @@ class HarrisDetector(wiring.Component):
         taps = self._taps
         rows = 2 * cfg.radius + 1                # gradient rows per column
         units = {}
+        # The frame gate (see elaborate) offers no pixel while a frame is in the pipeline, so the
+        # line buffers' inputs need not wait for their flushes.
         units["stream_buffer"] = StreamBuffer(fx.GRAY, rows=rows + 2, max_width=cfg.max_width,
-                                              line_memory=self._line_memory)
+                                              line_memory=self._line_memory, gated=False)
         units["pmu"] = PixelManagementUnit(column_layout(fx.GRAY, rows + 2), cols=3)
         units["xy_gradient"] = grad = XYGradient(rows=rows, taps=taps)
         units["square"] = sq = Square(grad.output_layout, rows=rows,
@@ -157,7 +159,7 @@ class HarrisDetector(wiring.Component):
                                                    multiplier=self._multiplier)
         units["nms"] = last = NonMaxSuppression(harris.output_layout, max_width=cfg.max_width,
                                                 line_memory=self._line_memory,
-                                                neighbours=cfg.subpixel)
+                                                neighbours=cfg.subpixel, gated=False)
         if cfg.subpixel:
             units["subpixel"] = last = SubPixel(last.output_layout)
         units["threshold"] = thr = ThresholdingUnit(last.output_layout)

@@ -5,7 +5,7 @@ from amaranth.lib import data
 
 from .. import fixedpoint as fx
 from ..config import HarrisConfig
-from .arith import shifted_terms, sum_stages, tree_depth
+from .arith import Minus, shifted_terms, sum_stages, tree_depth
 from .layouts import carry_taps, check_layout, taps_layout
 from .multiplier import PipelinedMultiplier
 from .stream import Latency, Stage, register, stage
@@ -129,7 +129,7 @@ class HarrisExtractor(Stage):
         det_min, det_max = -fx.G_CROSS_MIN ** 2, fx.G_DIAG_MAX ** 2
         dv = dets.payload.value
         parts = sum_stages(m, dets, {
-            "big": ([dv.det, *(-t for t in shifted_terms(hi, cfg.k_num))],
+            "big": ([dv.det, *map(Minus, shifted_terms(hi, cfg.k_num))],
                     range(det_min - cfg.k_num * hi_max, det_max + 1)),
             "lo": (shifted_terms(lo, cfg.k_num), range(cfg.k_num * ((1 << sh) - 1) + 1)),
         }, (dv.taps, self._taps_layout), name="k", per_clock=_K_TERMS)

@@ -46,6 +46,9 @@ class NonMaxSuppression(Stage):
         Makes the buffers' lines (see :class:`~.stream_buffer.StreamBuffer`).
     neighbours : bool
         Also output ``nbr``, the scores beside the centre.
+    gated : bool
+        Whether the input waits while its line buffer flushes (see
+        :class:`~.stream_buffer.StreamBuffer`).
 
     Attributes
     ----------
@@ -54,7 +57,8 @@ class NonMaxSuppression(Stage):
         ``nbr`` only with ``neighbours``.
     """
 
-    def __init__(self, input_layout, *, max_width, line_memory=LineMemory, neighbours=False):
+    def __init__(self, input_layout, *, max_width, line_memory=LineMemory, neighbours=False,
+                 gated=True):
         check_layout(input_layout, {"score": fx.SCORE, "taps": None})
         if not isinstance(max_width, int):
             raise TypeError(f"Maximum width must be an integer, not {max_width!r}")
@@ -65,7 +69,7 @@ class NonMaxSuppression(Stage):
         self._neighbours = bool(neighbours)
         taps = input_layout["taps"].shape
         self._lines = StreamBuffer(input_layout, rows=2, lag=1, max_width=max_width,
-                                   line_memory=line_memory)
+                                   line_memory=line_memory, gated=gated)
         # Each pixel's answers for the row below, and with the neighbours its own score.
         self._answer_bits = len(_DOWN) + (fx.SCORE.width if self._neighbours else 0)
         self._answers = line_memory(unsigned(self._answer_bits), max_width)

@@ -35,6 +35,12 @@ class StreamBuffer(Stage):
         ``line_memory(shape, depth)`` makes one line of the buffer: a
         :class:`~.line_memory.LineMemory` (the default) or a board's own with its ports and
         a ``latency``.
+    gated : bool
+        Whether the input's ready falls while the buffer flushes, so that the next frame may
+        follow at once. A user that offers no item between a frame's last and the end of its
+        flush (the detector, whose frame gate holds a frame back until the last has left)
+        builds it ungated: the ready is then the pipeline's, a wire, and the gate is off the
+        pipeline's enable path (docs/timing.md).
 
     Attributes
     ----------
@@ -46,7 +52,7 @@ class StreamBuffer(Stage):
         image read as zero and have ``row_ok`` clear.
     """
 
-    def __init__(self, shape, *, rows, max_width, lag=None, line_memory=LineMemory):
+    def __init__(self, shape, *, rows, max_width, lag=None, line_memory=LineMemory, gated=True):
         check_shape(shape)
         if not isinstance(rows, int):
             raise TypeError(f"Row count must be an integer, not {rows!r}")
@@ -61,6 +67,9 @@ class StreamBuffer(Stage):
             raise TypeError(f"Maximum width must be an integer, not {max_width!r}")
         if max_width < 1:
             raise ValueError(f"Maximum width must be a positive integer, not {max_width!r}")
+        if not isinstance(gated, bool):
+            raise TypeError(f"Gated must be a bool, not {gated!r}")
+        self._gated = gated
         self._shape = shape
         self._rows = rows
         self._lag = lag
@@ -87,6 +96,11 @@ class StreamBuffer(Stage):
     def max_width(self):
         """Longest line held."""
         return self._max_width
+
+    @property
+    def gated(self):
+        """Whether the input waits while the buffer flushes."""
+        return self._gated
 
     @property
     def latency(self):
@@ -127,7 +141,7 @@ class StreamBuffer(Stage):
         advance = self.o.ready                   # in step with the pipeline (stream.register)
         step = Signal()
         m.d.comb += [
-            self.i.ready.eq(advance & (flush == 0)),
+            self.i.ready.eq(advance & (flush == 0) if self._gated else advance),
             step.eq(advance & (self.i.valid | (flush != 0))),
         ]
 

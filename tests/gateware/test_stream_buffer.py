@@ -7,7 +7,7 @@ from amaranth.hdl import unsigned
 from harris_fpga.gateware.line_memory import LineMemory
 from harris_fpga.gateware.stream import Latency
 from harris_fpga.gateware.stream_buffer import StreamBuffer
-from tests.streams import frame_payloads, run_unit
+from tests.streams import frame_payloads, run_unit, stream_put
 
 
 def expected_columns(img, rows, lag=None):
@@ -23,11 +23,23 @@ def expected_columns(img, rows, lag=None):
             for y in range(h) for x in range(w)]
 
 
-def run_frames(frames, rows, max_width, stall=0.0, seed=0, latency=1, lag=None):
+def run_frames(frames, rows, max_width, stall=0.0, seed=0, latency=1, lag=None, gated=True):
     dut = StreamBuffer(unsigned(8), rows=rows, max_width=max_width, lag=lag,
-                       line_memory=partial(LineMemory, latency=latency))
+                       line_memory=partial(LineMemory, latency=latency), gated=gated)
     payloads = [p for f in frames for p in frame_payloads(f.tolist())]
-    return run_unit(dut, payloads, len(payloads), stall=stall, seed=seed)
+    if gated:
+        return run_unit(dut, payloads, len(payloads), stall=stall, seed=seed)
+
+    async def send(ctx, rng):
+        # Each frame once the one before has flushed, as the detector's frame gate sends them;
+        # the input's ready is the output's all along, flushes included.
+        for f in frames:
+            await stream_put(ctx, dut.i, frame_payloads(f.tolist()), rng=rng, stall=stall)
+            for _ in range(200):
+                assert ctx.get(dut.i.ready) == ctx.get(dut.o.ready)
+                await ctx.tick()
+
+    return run_unit(dut, payloads, len(payloads), stall=stall, seed=seed, send=send)
 
 
 def check(out, frames, rows, lag=None):
@@ -61,6 +73,12 @@ def test_frames_of_different_sizes_back_to_back_with_stalls(latency):
     frames = [rng.integers(0, 256, (4, 8)), rng.integers(0, 256, (7, 3)), np.zeros((2, 5), int),
               rng.integers(0, 256, (6, 1)), rng.integers(0, 256, (5, 2))]
     check(run_frames(frames, 5, 8, stall=0.4, seed=3, latency=latency), frames, 5)
+
+
+def test_ungated_frames_one_at_a_time_with_stalls():
+    rng = np.random.default_rng(8)
+    frames = [rng.integers(0, 256, (4, 8)), rng.integers(0, 256, (3, 1)), np.full((5, 6), 255)]
+    check(run_frames(frames, 5, 8, stall=0.3, seed=2, gated=False), frames, 5)
 
 
 def test_latency():
@@ -110,6 +128,12 @@ def test_init_wrong_max_width(max_width, error, message):
         StreamBuffer(unsigned(8), rows=3, max_width=max_width)
 
 
+def test_init_wrong_gated():
+    with pytest.raises(TypeError, match="Gated must be a bool, not 0"):
+        StreamBuffer(unsigned(8), rows=3, max_width=4, gated=0)
+
+
 def test_properties():
     dut = StreamBuffer(unsigned(8), rows=5, max_width=9)
-    assert (dut.shape, dut.rows, dut.lag, dut.max_width) == (unsigned(8), 5, 2, 9)
+    assert (dut.shape, dut.rows, dut.lag, dut.max_width, dut.gated) == (unsigned(8), 5, 2, 9,
+                                                                          True)
