@@ -8,7 +8,17 @@ flow they share.
 import argparse
 import importlib
 
-__all__ = ["board_design"]
+__all__ = ["board_args", "board_design"]
+
+
+def board_args(name, **overrides):
+    """The arguments of board ``name``'s command line with its defaults, as its ``make_top``
+    takes them, with ``overrides``.
+    """
+    module = importlib.import_module(f"{__name__}.{name}")
+    return argparse.Namespace(**(module.DEFAULTS
+                                 | {"variant": getattr(module, "DEFAULT_VARIANT", None)}
+                                 | overrides))
 
 
 def board_design(name):
@@ -21,6 +31,5 @@ def board_design(name):
         and the board's extra ``synth_*`` options.
     """
     module = importlib.import_module(f"{__name__}.{name}")
-    args = argparse.Namespace(**module.DEFAULTS, variant=getattr(module, "DEFAULT_VARIANT", None))
-    platform, top, _config, _ = module.make_top(args)
+    platform, top, _config, _ = module.make_top(board_args(name))
     return platform.family.lower(), top.link, tuple(module.SYNTH_OPTS)

@@ -5,11 +5,11 @@ import subprocess
 import sys
 import sysconfig
 from pathlib import Path
-from types import SimpleNamespace
 
 import pytest
 
 from harris_fpga.bitstream import board_main
+from harris_fpga.boards import board_args
 from harris_fpga.bitstream.clocks import ecp5_pll, ice40_pll
 from harris_fpga.bitstream.netlist import dsp_registers, read_netlist, unregistered_dsps
 from harris_fpga.bitstream.report import parse_nextpnr
@@ -22,15 +22,11 @@ def _board(name):
     return importlib.import_module(f"harris_fpga.boards.{name}")
 
 
-def _args(module, **overrides):
-    return SimpleNamespace(**(dict(module.DEFAULTS.items()) | overrides))
-
-
 # Elaboration and build scripts, without running the toolchain.
 
 def test_icebreaker_smoke():
     board = _board("icebreaker")
-    platform, top, config, clock_hz = board.make_top(_args(board))
+    platform, top, config, clock_hz = board.make_top(board_args("icebreaker"))
     plan = platform.build(top, "top", do_build=False, synth_opts=" ".join(board.SYNTH_OPTS))
     files = plan.files
     assert "synth_ice40 -dsp -dff" in files["top.ys"]
@@ -44,7 +40,7 @@ def test_icebreaker_smoke():
 @pytest.mark.parametrize("variant", ["12F", "25F", "45F", "85F"])
 def test_ulx3s_smoke(variant):
     board = _board("ulx3s")
-    platform, top, config, clock_hz = board.make_top(_args(board, variant=variant))
+    platform, top, config, clock_hz = board.make_top(board_args("ulx3s", variant=variant))
     plan = platform.build(top, "top", do_build=False)
     assert platform.device == f"LFE5U-{variant}"
     assert "EHXPLLL" in plan.files["top.il"]
