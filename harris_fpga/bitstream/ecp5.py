@@ -10,7 +10,7 @@ as those classes', so a simulation of the core describes this build cycle for cy
 """
 
 from amaranth.hdl import Cat, ClockSignal, Const, Instance, Module, Shape, Signal, Value
-from amaranth.lib.fifo import SyncFIFO
+from amaranth.lib.fifo import SyncFIFOBuffered
 
 from ..gateware.line_memory import LineMemory
 from ..gateware.multiplier import PipelinedMultiplier
@@ -101,12 +101,14 @@ class ECP5LineMemory(LineMemory):
         return m
 
 
-class ECP5DistributedFIFO(SyncFIFO):
-    """A :class:`~amaranth.lib.fifo.SyncFIFO` whose storage is distributed RAM.
+class ECP5DistributedFIFO(SyncFIFOBuffered):
+    """A :class:`~amaranth.lib.fifo.SyncFIFOBuffered` whose storage is distributed RAM.
 
     Left to itself, Yosys puts a 256-byte queue in a block RAM and merges the register that
     reads it into the block's read, whose unregistered output (5.8 ns) then feeds the logic
-    behind it; the distributed RAM's read is a few LUT levels.
+    behind it; the distributed RAM's read is a few LUT levels, and the buffered queue's
+    register after it (flip-flops) keeps them off the logic that takes each byte: read
+    unregistered, they ran into the frame parser's sync-word comparisons (8.9 ns).
     """
 
     def elaborate(self, platform):

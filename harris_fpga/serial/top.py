@@ -60,9 +60,9 @@ class SerialDetector(wiring.Component):
         Passed to the detector: the board's own multiplier and line memory, if any.
     rx_buffer : type
         The receive buffer's FIFO class: :class:`~amaranth.lib.fifo.SyncFIFOBuffered` (block
-        RAM, the default) or one whose read needs no block RAM (:class:`~amaranth.lib.fifo.
-        SyncFIFO`, distributed RAM on an ECP5) where the block RAM's output is too slow for
-        the clock.
+        RAM, the default) or one of its interface whose storage is no block RAM (distributed
+        RAM on an ECP5, :class:`~harris_fpga.bitstream.ecp5.ECP5DistributedFIFO`) where the
+        block RAM's output is too slow for the clock.
 
     Attributes
     ----------
