@@ -217,12 +217,18 @@ class HarrisDetector(wiring.Component):
         draining = Signal()                      # the last pixel is in, the frame not out
         threshold = Signal(THRESHOLD)
         all_maxima = Signal()
+        # The pipeline's input ready is its one flip-flop (`tail.i.ready`), gated by the frame
+        # gate alone. `sb.i.ready` is that flip-flop and the stream buffers' flushes (each
+        # refuses input while it makes up its frame's last lines); those come after a frame's
+        # last pixel and end before its closing record leaves the core, while the gate is
+        # shut, so they change nothing here, and left in they put the flush logic of units
+        # across the device on the input's path (a 150 MHz ULX3S build stopped there, 8.2 ns).
         m.d.comb += [
             sb.i.payload.value.eq(pixel.payload.data),
             sb.i.payload.eol.eq(pixel.payload.eol),
             sb.i.payload.eof.eq(pixel.payload.eof),
             sb.i.valid.eq(pixel.valid & ready),
-            pixel.ready.eq(sb.i.ready & ready),
+            pixel.ready.eq(tail.i.ready & ready),
             thr.threshold.eq(threshold),
             cs.threshold.eq(threshold),
         ]
