@@ -1,6 +1,6 @@
 """Grid-bucketed selection: each cell of the frame keeps its strongest corners."""
 
-from amaranth.hdl import Module, Mux, Signal, unsigned
+from amaranth.hdl import Cat, Const, Module, Mux, Signal, unsigned
 from amaranth.lib import data, stream, wiring
 from amaranth.lib.wiring import In, Out
 
@@ -119,9 +119,12 @@ class GridSelection(wiring.Component):
         def word_signal(name):
             return word(Signal(word.size, name=name, src_loc_at=1))
 
+        # Each bank's word has a flag above it, set by every write of the fill path: a word it
+        # writes holds a corner, strongest first, and the emitter clears the words it reads,
+        # so the flag says whether the first entry holds one, as a bit of the read.
         banks = []
         for b in range(2):
-            m.submodules[f"bank{b}"] = mem = self._line_memory(unsigned(word.size), cols)
+            m.submodules[f"bank{b}"] = mem = self._line_memory(unsigned(word.size + 1), cols)
             banks.append(mem)
         lat = banks[0].latency
         # Stages after the pixel is taken: the read's `lat`, the forwarded word's register,
@@ -243,7 +246,7 @@ class GridSelection(wiring.Component):
                 m.d.sync += same[d].eq(other.valid & other.cand & (other.bank == here.bank)
                                        & (other.col == here.col))
         read_word = word_signal("read_word")
-        m.d.comb += read_word.eq(Mux(f[lat].bank, banks[1].r_data, banks[0].r_data))
+        m.d.comb += read_word.eq(Mux(f[lat].bank, banks[1].r_data, banks[0].r_data)[:word.size])
         forwarded = read_word
         for d in reversed(range(len(ahead))):
             forwarded = Mux(same[d], words[d], forwarded)
@@ -278,6 +281,11 @@ class GridSelection(wiring.Component):
         e_x = Signal(COORD)
         e_word = word_signal("e_word")
         e_k = Signal(range(k_max + 1))
+        # Whether the cell is done (all its entries sent, or the next one empty), kept as the
+        # word loads (its flag) and shifts, so that the emitter's enables and its offer come
+        # from a flip-flop rather than the entry's score through a comparison with 0 (a
+        # 150 MHz ULX3S build stopped there, 9.1 ns, and on that comparison of the read, 8.5).
+        e_done = Signal()
         e_offer = Signal()
         e_record = Signal(Corner)
         e_taken = Signal()
@@ -307,12 +315,13 @@ class GridSelection(wiring.Component):
                     m.next = f"WAIT{k + 1}" if k + 1 < lat else "LATCH"
             with m.State("LATCH"):
                 m.d.comb += e_clear.eq(1)
-                m.d.sync += [e_word.eq(Mux(e_bank, banks[1].r_data, banks[0].r_data)),
-                             e_k.eq(0)]
+                read = Mux(e_bank, banks[1].r_data, banks[0].r_data)
+                m.d.sync += [e_word.eq(read[:word.size]), e_k.eq(0),
+                             e_done.eq(~read[word.size])]
                 m.next = "EMIT"
             with m.State("EMIT"):
                 entry_k = e_word[0]
-                with m.If((e_k == k_max) | (e_word[0].score == 0)):
+                with m.If(e_done):
                     m.d.sync += [e_col.eq(e_col + 1), e_x.eq(e_x + cell)]
                     m.next = "SCAN"
                 with m.Else():
@@ -328,7 +337,9 @@ class GridSelection(wiring.Component):
                     with m.If(e_taken):
                         # Shift the next entry into place: one mux per entry, not per index.
                         m.d.sync += [e_word.eq(e_word.as_value() >> entry.size),
-                                     e_k.eq(e_k + 1)]
+                                     e_k.eq(e_k + 1),
+                                     e_done.eq((e_k == k_max - 1) | (e_word[1].score == 0)
+                                               if k_max > 1 else 1)]
             with m.State("CLOSE_OR_DONE"):
                 with m.If(cur_last):
                     m.d.comb += [
@@ -366,7 +377,7 @@ class GridSelection(wiring.Component):
                              mem.w_addr.eq(e_col), mem.we.eq(e_clear), mem.w_data.eq(0)]
             with m.Else():
                 m.d.comb += [mem.r_addr.eq(col),
-                             mem.w_addr.eq(fw.col), mem.w_data.eq(fw_word),
+                             mem.w_addr.eq(fw.col), mem.w_data.eq(Cat(fw_word, Const(1, 1))),
                              mem.we.eq(fw_write & (fw.bank == b))]
 
         # Output register: a corner passing straight through, else the emitter's record.
