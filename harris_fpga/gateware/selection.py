@@ -174,7 +174,7 @@ class GridSelection(wiring.Component):
         # knows the output register's next state but not the ready it will meet, so the fill
         # waits on an output register taken even if it is being read.
         out_free = ~self.o.valid | self.o.ready
-        bypass = fw.valid & fw.bypass
+        bypass = Signal()                           # fw.valid & fw.bypass, one flip-flop
         advance = Signal(init=1)
         hazard = Signal()
         p = self.i.payload
@@ -206,6 +206,7 @@ class GridSelection(wiring.Component):
         with m.If(advance):
             for j in range(1, write_stage + 1):
                 m.d.sync += f[j].eq(f[j - 1])
+            m.d.sync += bypass.eq(fm.valid & fm.bypass)
         m.d.sync += hazard.eq(take & corner & ~self.all_maxima & p.eol & (col == 0) & ~band_end)
         with m.If(take & band_end & (~self.all_maxima | p.eof)):
             m.d.sync += claimed.bit_select(bank, 1).eq(1)
@@ -281,11 +282,14 @@ class GridSelection(wiring.Component):
         e_x = Signal(COORD)
         e_word = word_signal("e_word")
         e_k = Signal(range(k_max + 1))
-        # Whether the cell is done (all its entries sent, or the next one empty), kept as the
-        # word loads (its flag) and shifts, so that the emitter's enables and its offer come
-        # from a flip-flop rather than the entry's score through a comparison with 0 (a
-        # 150 MHz ULX3S build stopped there, 9.1 ns, and on that comparison of the read, 8.5).
-        e_done = Signal()
+        # The emitter's word loads in LATCH and shifts as each entry is taken, on enables
+        # from flip-flops alone: `e_latch` is the LATCH state, and `e_sending` is EMIT with an
+        # entry left to send (not all sent, the next one not empty), kept as the word loads
+        # (its flag) and shifts, rather than the entry's score compared with 0 (a 150 MHz
+        # ULX3S build stopped there, 9.1 ns, and on that comparison of the read, 8.5) or the
+        # state decoded (8.3 ns).
+        e_latch = Signal()
+        e_sending = Signal()
         e_offer = Signal()
         e_record = Signal(Corner)
         e_taken = Signal()
@@ -294,6 +298,7 @@ class GridSelection(wiring.Component):
         cur_last = last.bit_select(e_bank, 1)
         e_clear = Signal()
 
+        m.d.sync += e_latch.eq(0)
         with m.FSM():
             with m.State("IDLE"):
                 with m.If(full.bit_select(e_bank, 1)):
@@ -310,18 +315,18 @@ class GridSelection(wiring.Component):
                     m.next = "CLOSE_OR_DONE"
                 with m.Else():
                     m.next = "WAIT1" if lat > 1 else "LATCH"
+                    if lat == 1:
+                        m.d.sync += e_latch.eq(1)
             for k in range(1, lat):
                 with m.State(f"WAIT{k}"):
                     m.next = f"WAIT{k + 1}" if k + 1 < lat else "LATCH"
+                    if k + 1 == lat:
+                        m.d.sync += e_latch.eq(1)
             with m.State("LATCH"):
-                m.d.comb += e_clear.eq(1)
-                read = Mux(e_bank, banks[1].r_data, banks[0].r_data)
-                m.d.sync += [e_word.eq(read[:word.size]), e_k.eq(0),
-                             e_done.eq(~read[word.size])]
                 m.next = "EMIT"
             with m.State("EMIT"):
                 entry_k = e_word[0]
-                with m.If(e_done):
+                with m.If(~e_sending):
                     m.d.sync += [e_col.eq(e_col + 1), e_x.eq(e_x + cell)]
                     m.next = "SCAN"
                 with m.Else():
@@ -334,12 +339,6 @@ class GridSelection(wiring.Component):
                     ]
                     if self._offsets:
                         m.d.comb += [e_record.dx.eq(entry_k.dx), e_record.dy.eq(entry_k.dy)]
-                    with m.If(e_taken):
-                        # Shift the next entry into place: one mux per entry, not per index.
-                        m.d.sync += [e_word.eq(e_word.as_value() >> entry.size),
-                                     e_k.eq(e_k + 1),
-                                     e_done.eq((e_k == k_max - 1) | (e_word[1].score == 0)
-                                               if k_max > 1 else 1)]
             with m.State("CLOSE_OR_DONE"):
                 with m.If(cur_last):
                     m.d.comb += [
@@ -399,4 +398,15 @@ class GridSelection(wiring.Component):
             with m.Else():
                 m.d.sync += self.o.payload.eq(e_record)
         m.d.comb += e_taken.eq(out_free & ~bypass & e_offer)
+
+        # The emitter's word: loaded from its bank's read, flag included, and shifted as each
+        # entry is taken (one mux per entry, not per index).
+        m.d.comb += e_clear.eq(e_latch)
+        with m.If(e_latch):
+            read = Mux(e_bank, banks[1].r_data, banks[0].r_data)
+            m.d.sync += [e_word.eq(read[:word.size]), e_k.eq(0), e_sending.eq(read[word.size])]
+        with m.Elif(e_sending & out_free & ~bypass):
+            m.d.sync += [e_word.eq(e_word.as_value() >> entry.size), e_k.eq(e_k + 1),
+                         e_sending.eq((e_k != k_max - 1) & (e_word[1].score != 0)
+                                      if k_max > 1 else 0)]
         return m
