@@ -9,8 +9,10 @@ them here, with the registers on, in the shapes the core's
 as those classes', so a simulation of the core describes this build cycle for cycle.
 """
 
-from amaranth.hdl import Cat, ClockSignal, Const, Instance, Module, Shape, Signal, Value
-from amaranth.lib.fifo import SyncFIFOBuffered
+from amaranth.hdl import (Cat, ClockSignal, Const, Elaboratable, Instance, Module, Mux, Shape,
+                          Signal, Value)
+from amaranth.lib.fifo import FIFOInterface
+from amaranth.lib.memory import Memory
 
 from ..gateware.line_memory import LineMemory
 from ..gateware.multiplier import PipelinedMultiplier
@@ -101,17 +103,59 @@ class ECP5LineMemory(LineMemory):
         return m
 
 
-class ECP5DistributedFIFO(SyncFIFOBuffered):
-    """A :class:`~amaranth.lib.fifo.SyncFIFOBuffered` whose storage is distributed RAM.
+class ECP5DistributedFIFO(Elaboratable, FIFOInterface):
+    """:class:`~amaranth.lib.fifo.SyncFIFOBuffered`, cycle for cycle, with its storage in
+    distributed RAM and its flags in flip-flops.
 
     Left to itself, Yosys puts a 256-byte queue in a block RAM and merges the register that
     reads it into the block's read, whose unregistered output (5.8 ns) then feeds the logic
-    behind it; the distributed RAM's read is a few LUT levels, and the buffered queue's
-    register after it (flip-flops) keeps them off the logic that takes each byte: read
-    unregistered, they ran into the frame parser's sync-word comparisons (8.9 ns).
+    behind it; the distributed RAM's read is a few LUT levels, and the register after it
+    (flip-flops) keeps them off the logic that takes each byte: read unregistered, they ran
+    into the frame parser's sync-word comparisons (8.9 ns). Whether the storage is full or
+    empty is kept in flip-flops, set from the next level, rather than the level compared when
+    the flags are needed: the write's comparison ran into the enables of the RAM's sixteen
+    blocks (8.0 ns).
     """
 
+    def __init__(self, *, width, depth):
+        if depth < 2:
+            raise ValueError(f"Depth must be at least 2, not {depth!r}")
+        super().__init__(width=width, depth=depth)
+        self.level = Signal(range(depth + 1))
+
     def elaborate(self, platform):
-        m = super().elaborate(platform)
-        m.submodules.storage.attrs["ram_style"] = "distributed"
+        m = Module()
+        inner_depth = self.depth - 1
+        level = Signal(range(inner_depth + 1))
+        not_full = Signal(init=1)                   # level != inner_depth
+        not_empty = Signal()                        # level != 0
+        do_write = self.w_en & not_full
+        do_read = not_empty & (~self.r_rdy | self.r_en)
+        m.d.comb += [self.w_rdy.eq(not_full), self.level.eq(level + self.r_rdy),
+                     self.w_level.eq(self.level), self.r_level.eq(self.level)]
+
+        m.submodules.storage = storage = Memory(shape=self.width, depth=inner_depth, init=[])
+        storage.attrs["ram_style"] = "distributed"
+        w_port = storage.write_port()
+        r_port = storage.read_port(domain="sync")
+        produce = Signal(range(inner_depth))
+        consume = Signal(range(inner_depth))
+        m.d.comb += [w_port.addr.eq(produce), w_port.data.eq(self.w_data), w_port.en.eq(do_write),
+                     r_port.addr.eq(consume), r_port.en.eq(do_read), self.r_data.eq(r_port.data)]
+
+        def step(counter):
+            return Mux(counter == inner_depth - 1, 0, counter + 1)
+
+        with m.If(do_write):
+            m.d.sync += produce.eq(step(produce))
+        with m.If(do_read):
+            m.d.sync += consume.eq(step(consume))
+        level_next = Signal.like(level)
+        m.d.comb += level_next.eq(level + do_write - do_read)
+        m.d.sync += [level.eq(level_next), not_full.eq(level_next != inner_depth),
+                     not_empty.eq(level_next != 0)]
+        with m.If(do_read):
+            m.d.sync += self.r_rdy.eq(1)
+        with m.Elif(self.r_en):
+            m.d.sync += self.r_rdy.eq(0)
         return m
