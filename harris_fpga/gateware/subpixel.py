@@ -82,30 +82,33 @@ class SubPixel(Stage):
                 v.ok[a].eq(getattr(n, f"{a}_ok")),
             ]
 
-        # The operands' bit length, then the shift by it in a clock of its own: a priority
-        # encoder and a barrel shifter in one clock do not fit 150 MHz.
+        # The shift that leaves the operands NORM significant bits (their bit length less
+        # NORM, or 0), then the shift in a clock of its own: a priority encoder and a barrel
+        # shifter in one clock do not fit 150 MHz. The encoder gives the shift itself, a
+        # constant per bit, so the shifter's amount is a register (with the length
+        # registered, its comparison with NORM and subtraction ran into the shifter: a
+        # 150 MHz ULX3S build stopped there, 8.2 ns).
+        most = fx.DIFF.width - _NORM
         prev = s
         s, v = self._stage(m, prev, {"u": _axis(fx.DIFF), "v": _axis(fx.DIFF),
-                                     "length": _axis(range(fx.DIFF.width + 1)), "ok": ok},
-                           "lead")
+                                     "shift": _axis(range(most + 1)), "ok": ok}, "lead")
         pv = prev.payload.value
         for a in axes:
             either = pv.u[a] | pv.v[a]
-            length = Signal(range(fx.DIFF.width + 1), name=f"length_{a}")
-            for bit in range(fx.DIFF.width):
+            shift = Signal(range(most + 1), name=f"shift_{a}")
+            for bit in range(_NORM, fx.DIFF.width):
                 with m.If(either[bit]):
-                    m.d.comb += length.eq(bit + 1)
+                    m.d.comb += shift.eq(bit + 1 - _NORM)
             m.d.comb += [v.u[a].eq(pv.u[a]), v.v[a].eq(pv.v[a]), v.ok[a].eq(pv.ok[a]),
-                         v.length[a].eq(length)]
+                         v.shift[a].eq(shift)]
 
         prev = s
         s, v = self._stage(m, prev, {"u": _axis(unsigned(_NORM)), "v": _axis(unsigned(_NORM)),
                                      "ok": ok}, "shift")
         pv = prev.payload.value
         for a in axes:
-            shift = Mux(pv.length[a] > _NORM, pv.length[a] - _NORM, 0).as_unsigned()
-            m.d.comb += [v.u[a].eq((pv.u[a] >> shift)[:_NORM]),
-                         v.v[a].eq((pv.v[a] >> shift)[:_NORM]), v.ok[a].eq(pv.ok[a])]
+            m.d.comb += [v.u[a].eq((pv.u[a] >> pv.shift[a])[:_NORM]),
+                         v.v[a].eq((pv.v[a] >> pv.shift[a])[:_NORM]), v.ok[a].eq(pv.ok[a])]
 
         num = unsigned(_NORM + _F)
         prev = s
