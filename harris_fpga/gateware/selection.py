@@ -254,8 +254,11 @@ class GridSelection(wiring.Component):
         with m.If(advance):
             m.d.sync += [old.eq(forwarded), fm_old.eq(old), fw_word.eq(merged),
                          fw_write.eq(fm.valid & fm.cand & fm_gt[k_max - 1])]
+            # score > old as the sign of old − score: a carry chain alone, where Yosys maps
+            # the comparison to a shorter chain with LUTs after it for the top bits (a 150 MHz
+            # ULX3S build stopped there, 7.5 ns).
             for k in range(k_max):
-                m.d.sync += fm_gt[k].eq(f[lat + 1].entry.score > old[k].score)
+                m.d.sync += fm_gt[k].eq((old[k].score - f[lat + 1].entry.score)[-1])
             m.d.sync += [word_.eq(newer) for word_, newer in zip(hist_word, [fw_word, *hist_word])]
             m.d.sync += [pixel.eq(newer) for pixel, newer in zip(hist, [fw, *hist])]
 
