@@ -33,9 +33,9 @@ DEFAULT_VARIANT = "85F"
 
 #: Defaults: 1080p lines, the 5×5 window, 3 Mbaud (the FT231X's top rate) and a 75 MHz core
 #: clock (an exact 25 clocks per bit), at which the build meets timing with the front-end
-#: units all built (32-pixel cells of 8 corners, sub-pixel offsets, budget): it reaches
-#: 111.94 MHz, stopped by the frame parser's sync-word comparison of the byte it reads from
-#: the receive buffer (docs/timing.md).
+#: units all built (32-pixel cells of 8 corners, sub-pixel offsets, budget); a build aimed at
+#: 150 MHz reaches 128.35 MHz, stopped by the reset's net into the record serializer
+#: (docs/timing.md).
 #: 1080p60 with CEA-861 blanking needs 148.5 MHz; 75 MHz carries 720p at 60 frames/s and
 #: 1080p at 30 with CEA-861 blanking (74.25 MHz).
 DEFAULTS = dict(max_width=1920, gaussian=5, clock_mhz=75.0, baud=3_000_000,
