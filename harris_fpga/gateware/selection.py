@@ -1,6 +1,6 @@
 """Grid-bucketed selection: each cell of the frame keeps its strongest corners."""
 
-from amaranth.hdl import Module, Mux, Signal, unsigned
+from amaranth.hdl import Cat, Const, Module, Mux, Signal, unsigned
 from amaranth.lib import data, stream, wiring
 from amaranth.lib.wiring import In, Out
 
@@ -119,9 +119,12 @@ class GridSelection(wiring.Component):
         def word_signal(name):
             return word(Signal(word.size, name=name, src_loc_at=1))
 
+        # Each bank's word has a flag above it, set by every write of the fill path: a word it
+        # writes holds a corner, strongest first, and the emitter clears the words it reads,
+        # so the flag says whether the first entry holds one, as a bit of the read.
         banks = []
         for b in range(2):
-            m.submodules[f"bank{b}"] = mem = self._line_memory(unsigned(word.size), cols)
+            m.submodules[f"bank{b}"] = mem = self._line_memory(unsigned(word.size + 1), cols)
             banks.append(mem)
         lat = banks[0].latency
         # Stages after the pixel is taken: the read's `lat`, the forwarded word's register,
@@ -171,7 +174,7 @@ class GridSelection(wiring.Component):
         # knows the output register's next state but not the ready it will meet, so the fill
         # waits on an output register taken even if it is being read.
         out_free = ~self.o.valid | self.o.ready
-        bypass = fw.valid & fw.bypass
+        bypass = Signal()                           # fw.valid & fw.bypass, one flip-flop
         advance = Signal(init=1)
         hazard = Signal()
         p = self.i.payload
@@ -203,6 +206,7 @@ class GridSelection(wiring.Component):
         with m.If(advance):
             for j in range(1, write_stage + 1):
                 m.d.sync += f[j].eq(f[j - 1])
+            m.d.sync += bypass.eq(fm.valid & fm.bypass)
         m.d.sync += hazard.eq(take & corner & ~self.all_maxima & p.eol & (col == 0) & ~band_end)
         with m.If(take & band_end & (~self.all_maxima | p.eof)):
             m.d.sync += claimed.bit_select(bank, 1).eq(1)
@@ -243,15 +247,18 @@ class GridSelection(wiring.Component):
                 m.d.sync += same[d].eq(other.valid & other.cand & (other.bank == here.bank)
                                        & (other.col == here.col))
         read_word = word_signal("read_word")
-        m.d.comb += read_word.eq(Mux(f[lat].bank, banks[1].r_data, banks[0].r_data))
+        m.d.comb += read_word.eq(Mux(f[lat].bank, banks[1].r_data, banks[0].r_data)[:word.size])
         forwarded = read_word
         for d in reversed(range(len(ahead))):
             forwarded = Mux(same[d], words[d], forwarded)
         with m.If(advance):
             m.d.sync += [old.eq(forwarded), fm_old.eq(old), fw_word.eq(merged),
                          fw_write.eq(fm.valid & fm.cand & fm_gt[k_max - 1])]
+            # score > old as the sign of old − score: a carry chain alone, where Yosys maps
+            # the comparison to a shorter chain with LUTs after it for the top bits (a 150 MHz
+            # ULX3S build stopped there, 7.5 ns).
             for k in range(k_max):
-                m.d.sync += fm_gt[k].eq(f[lat + 1].entry.score > old[k].score)
+                m.d.sync += fm_gt[k].eq((old[k].score - f[lat + 1].entry.score)[-1])
             m.d.sync += [word_.eq(newer) for word_, newer in zip(hist_word, [fw_word, *hist_word])]
             m.d.sync += [pixel.eq(newer) for pixel, newer in zip(hist, [fw, *hist])]
 
@@ -278,6 +285,14 @@ class GridSelection(wiring.Component):
         e_x = Signal(COORD)
         e_word = word_signal("e_word")
         e_k = Signal(range(k_max + 1))
+        # The emitter's word loads in LATCH and shifts as each entry is taken, on enables
+        # from flip-flops alone: `e_latch` is the LATCH state, and `e_sending` is EMIT with an
+        # entry left to send (not all sent, the next one not empty), kept as the word loads
+        # (its flag) and shifts, rather than the entry's score compared with 0 (a 150 MHz
+        # ULX3S build stopped there, 9.1 ns, and on that comparison of the read, 8.5) or the
+        # state decoded (8.3 ns).
+        e_latch = Signal()
+        e_sending = Signal()
         e_offer = Signal()
         e_record = Signal(Corner)
         e_taken = Signal()
@@ -286,6 +301,7 @@ class GridSelection(wiring.Component):
         cur_last = last.bit_select(e_bank, 1)
         e_clear = Signal()
 
+        m.d.sync += e_latch.eq(0)
         with m.FSM():
             with m.State("IDLE"):
                 with m.If(full.bit_select(e_bank, 1)):
@@ -302,17 +318,18 @@ class GridSelection(wiring.Component):
                     m.next = "CLOSE_OR_DONE"
                 with m.Else():
                     m.next = "WAIT1" if lat > 1 else "LATCH"
+                    if lat == 1:
+                        m.d.sync += e_latch.eq(1)
             for k in range(1, lat):
                 with m.State(f"WAIT{k}"):
                     m.next = f"WAIT{k + 1}" if k + 1 < lat else "LATCH"
+                    if k + 1 == lat:
+                        m.d.sync += e_latch.eq(1)
             with m.State("LATCH"):
-                m.d.comb += e_clear.eq(1)
-                m.d.sync += [e_word.eq(Mux(e_bank, banks[1].r_data, banks[0].r_data)),
-                             e_k.eq(0)]
                 m.next = "EMIT"
             with m.State("EMIT"):
                 entry_k = e_word[0]
-                with m.If((e_k == k_max) | (e_word[0].score == 0)):
+                with m.If(~e_sending):
                     m.d.sync += [e_col.eq(e_col + 1), e_x.eq(e_x + cell)]
                     m.next = "SCAN"
                 with m.Else():
@@ -325,10 +342,6 @@ class GridSelection(wiring.Component):
                     ]
                     if self._offsets:
                         m.d.comb += [e_record.dx.eq(entry_k.dx), e_record.dy.eq(entry_k.dy)]
-                    with m.If(e_taken):
-                        # Shift the next entry into place: one mux per entry, not per index.
-                        m.d.sync += [e_word.eq(e_word.as_value() >> entry.size),
-                                     e_k.eq(e_k + 1)]
             with m.State("CLOSE_OR_DONE"):
                 with m.If(cur_last):
                     m.d.comb += [
@@ -366,7 +379,7 @@ class GridSelection(wiring.Component):
                              mem.w_addr.eq(e_col), mem.we.eq(e_clear), mem.w_data.eq(0)]
             with m.Else():
                 m.d.comb += [mem.r_addr.eq(col),
-                             mem.w_addr.eq(fw.col), mem.w_data.eq(fw_word),
+                             mem.w_addr.eq(fw.col), mem.w_data.eq(Cat(fw_word, Const(1, 1))),
                              mem.we.eq(fw_write & (fw.bank == b))]
 
         # Output register: a corner passing straight through, else the emitter's record.
@@ -388,4 +401,15 @@ class GridSelection(wiring.Component):
             with m.Else():
                 m.d.sync += self.o.payload.eq(e_record)
         m.d.comb += e_taken.eq(out_free & ~bypass & e_offer)
+
+        # The emitter's word: loaded from its bank's read, flag included, and shifted as each
+        # entry is taken (one mux per entry, not per index).
+        m.d.comb += e_clear.eq(e_latch)
+        with m.If(e_latch):
+            read = Mux(e_bank, banks[1].r_data, banks[0].r_data)
+            m.d.sync += [e_word.eq(read[:word.size]), e_k.eq(0), e_sending.eq(read[word.size])]
+        with m.Elif(e_sending & out_free & ~bypass):
+            m.d.sync += [e_word.eq(e_word.as_value() >> entry.size), e_k.eq(e_k + 1),
+                         e_sending.eq((e_k != k_max - 1) & (e_word[1].score != 0)
+                                      if k_max > 1 else 0)]
         return m
