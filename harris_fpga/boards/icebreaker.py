@@ -22,10 +22,10 @@ from ..serial.top import SerialDetector
 
 #: Defaults: 1024-pixel lines, the 3×3 window, 3 Mbaud (the FT2232H runs it reliably) and a
 #: 42 MHz core clock (an exact 14 clocks per bit), at which the build has been measured to meet
-#: timing: it reaches 45.73 MHz there. Aimed at 48 MHz (12 MHz × 4) it reaches 42.44 MHz and
-#: aimed at 45 MHz 42.07, each stopped by a path of 4 or 5 logic levels with 17 ns of routing
-#: (docs/timing.md). 42 MHz carries 800×600 at 60 frames/s with VESA blanking (a 40 MHz pixel
-#: clock) and 640×480 at 60 (25.175 MHz).
+#: timing: it reaches 45.66 MHz there. Aimed at 48 MHz (12 MHz × 4) it reaches 46.97 MHz and
+#: aimed at 45 MHz 43.96 (45.83 with nextpnr's seed 2), each stopped by a path of 3 to 5
+#: logic levels with 14 to 17 ns of routing (docs/timing.md). 42 MHz carries 800×600 at 60
+#: frames/s with VESA blanking (a 40 MHz pixel clock) and 640×480 at 60 (25.175 MHz).
 #: 1024 rather than 640: the line buffers then fill their block RAMs exactly, so no read-data
 #: multiplexers join part-used RAMs, which costs fewer logic cells; 1280 needs more block RAM
 #: than the UP5K has. The logic squares' tables take the other 12 block RAMs, so the 5×5 window

@@ -31,14 +31,14 @@ VARIANTS = {
 }
 DEFAULT_VARIANT = "85F"
 
-#: Defaults: 1080p lines, the 5×5 window, 3 Mbaud (the FT231X's top rate) and a 75 MHz core
-#: clock (an exact 25 clocks per bit), at which the build meets timing with the front-end
-#: units all built (32-pixel cells of 8 corners, sub-pixel offsets, budget); a build aimed at
-#: 150 MHz reaches 128.35 MHz, stopped by the reset's net into the record serializer
-#: (docs/timing.md).
-#: 1080p60 with CEA-861 blanking needs 148.5 MHz; 75 MHz carries 720p at 60 frames/s and
-#: 1080p at 30 with CEA-861 blanking (74.25 MHz).
-DEFAULTS = dict(max_width=1920, gaussian=5, clock_mhz=75.0, baud=3_000_000,
+#: Defaults: 1080p lines, the 5×5 window, 3 Mbaud (the FT231X's top rate) and a 120 MHz core
+#: clock (an exact 40 clocks per bit), at which the build has been measured to meet timing with
+#: the front-end units all built (32-pixel cells of 8 corners, sub-pixel offsets, budget): it
+#: reaches 130.29 MHz, stopped by the grid selection's output valid into the emitter's word
+#: enable; aimed at 150 MHz, a build of the design a change earlier reached 128.35 MHz
+#: (docs/timing.md). 1080p60 with CEA-861 blanking needs 148.5 MHz; 120 MHz carries 1080p at
+#: 48 frames/s with CEA-861 blanking, and 720p at 60 (74.25 MHz).
+DEFAULTS = dict(max_width=1920, gaussian=5, clock_mhz=120.0, baud=3_000_000,
                 cell=32, per_cell=8, subpixel=True, budget_unit=True)
 
 #: How this board builds the detector: Yosys maps neither a multiplier's registers nor a block
