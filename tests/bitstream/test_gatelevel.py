@@ -101,7 +101,7 @@ def test_board_detector_netlist_is_bit_exact(name, tmp_path):
            simulation=simulated)
 
 
-@pytest.mark.parametrize("name", boards(4, 6))
+@pytest.mark.parametrize("name", boards(3, 8))
 def test_board_uart_top_netlist_is_bit_exact(name, tmp_path):
     family, link, synth_opts = board_design(name)
     config = link.config
