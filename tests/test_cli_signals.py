@@ -6,9 +6,9 @@ import sys
 
 import pytest
 
-# The object is collected at once: the interrupt lands in its __del__, where Python reports an
-# exception instead of raising it, and the load goes on to return the command's main.
-_SCRIPT = """
+# A Dropped object is collected at once: the interrupt lands in its __del__, where Python
+# reports an exception instead of raising it, and the code goes on.
+_PRELUDE = """
 import os, signal, sys, time
 from harris_fpga.cli_signals import run_main
 
@@ -16,7 +16,10 @@ class Dropped:
     def __del__(self):
         os.kill(os.getpid(), signal.SIGINT)
         time.sleep(0.5)
+"""
 
+# During the load, which goes on to return the command's main.
+_SCRIPT = _PRELUDE + """
 def load():
     Dropped()
     return lambda: print("ran")
@@ -25,16 +28,8 @@ sys.exit(run_main("prog", load))
 """
 
 
-# The same, once the command runs: its main handles a KeyboardInterrupt as the CLIs do.
-_SCRIPT_IN_MAIN = """
-import os, signal, sys, time
-from harris_fpga.cli_signals import run_main
-
-class Dropped:
-    def __del__(self):
-        os.kill(os.getpid(), signal.SIGINT)
-        time.sleep(0.5)
-
+# Once the command runs: its main handles a KeyboardInterrupt as the CLIs do.
+_SCRIPT_IN_MAIN = _PRELUDE + """
 def main():
     try:
         Dropped()
