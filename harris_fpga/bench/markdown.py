@@ -90,10 +90,12 @@ def _boards(bench, boards_dir):
                      "to build the bitstreams.")
     if good:
         parts.append(_table(
-            ["Board", "Device", "Clock (MHz)", "fmax (MHz)", "Timing", "DSPs registered",
-             "Max width", "Gaussian", "LUTs", "FFs", "BRAMs", "DSPs", "Build (s)"],
+            ["Board", "Device", "Clock (MHz)", "fmax (MHz)", "Timing", "Placement",
+             "DSPs registered", "Max width", "Gaussian", "LUTs", "FFs", "BRAMs", "DSPs",
+             "Build (s)"],
             [[b["board"], b["device"], _f(b["clock_mhz"], 1), _f(b["fmax_mhz"], 1),
-              "met" if b["timing_met"] else "**not met**", _registered(b), b["max_width"],
+              "met" if b["timing_met"] else "**not met**", _placement(b), _registered(b),
+              b["max_width"],
               _window(b["gaussian"]), *(_used(b, r) for r in RESOURCES),
               _f(b["build_s"])] for b in good]))
         paths = [[b["board"], f"{p['delay_ns']:.2f}", f"`{p['from']}`",
@@ -117,6 +119,14 @@ def _boards(bench, boards_dir):
                   _table(["Board", "Frame", "Zero blanking (fps)", "Standard blanking (fps)",
                           "Total timing", "Through the UART (fps)"], rows)]
     return _section("Boards", "boards", *parts)
+
+
+def _placement(board):
+    """The placement seed kept, and how many the sweep tried."""
+    placements = board.get("placements")
+    if not placements:
+        return _DASH
+    return f"seed {board['seed']} ({len(placements)} tried)"
 
 
 def _registered(board):

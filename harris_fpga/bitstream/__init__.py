@@ -71,8 +71,8 @@ def _write_json_atomic(path, obj):
 
 def build_board(platform: Platform, top: Elaboratable, *, board: str, out_dir: str,
                 config: HarrisConfig, clock_hz: float, baud: int,
-                synth_opts: Sequence[str] = (), program: bool = False,
-                log: Callable[[str], None] = _say) -> dict:
+                synth_opts: Sequence[str] = (), seeds: Sequence[int] = (1,),
+                program: bool = False, log: Callable[[str], None] = _say) -> dict:
     """Synthesise, place and route ``top``, write ``out_dir/report.json``, maybe program.
 
     Parameters
@@ -93,6 +93,9 @@ def build_board(platform: Platform, top: Elaboratable, *, board: str, out_dir: s
         The UART rate, for the report.
     synth_opts : sequence of str
         Extra ``synth_*`` options (``-dsp`` maps iCE40 multipliers to SB_MAC16).
+    seeds : sequence of int
+        nextpnr's placement seeds, tried in turn until one meets timing; the best placement
+        is kept.
     program : bool
         Program the board after building.
     log : callable
@@ -118,11 +121,18 @@ def build_board(platform: Platform, top: Elaboratable, *, board: str, out_dir: s
     plan = platform.prepare(top, NAME, synth_opts=" ".join(synth_opts),
                             yosys_opts=" ".join(YOSYS_QUIET),
                             nextpnr_opts=f"--report {NAME}.report.json --timing-allow-fail")
-    products, steps_s = run_plan(plan, build_dir, log=log)
+    report_path = os.path.join(build_dir, f"{NAME}.report.json")
+    log_path = os.path.join(build_dir, f"{NAME}.tim")
+
+    def judge():
+        fmax = parse_nextpnr(report_path, log_path, family=family)["fmax_mhz"]
+        return fmax is not None and fmax >= clock_hz / 1e6, fmax
+
+    products, steps_s, placements = run_plan(plan, build_dir, log=log, seeds=seeds,
+                                             judge=judge)
     build_s = time.perf_counter() - start
 
-    results = parse_nextpnr(os.path.join(build_dir, f"{NAME}.report.json"),
-                            os.path.join(build_dir, f"{NAME}.tim"), family=family)
+    results = parse_nextpnr(report_path, log_path, family=family)
     unregistered = unregistered_dsps(read_netlist(os.path.join(build_dir, f"{NAME}.json")))
     suffix = ".bin" if family == "ice40" else ".bit"
     bitstream = os.path.join(out_dir, f"{board}{suffix}")
@@ -147,6 +157,8 @@ def build_board(platform: Platform, top: Elaboratable, *, board: str, out_dir: s
         luts=results["luts"], ffs=results["ffs"], brams=results["brams"], dsps=results["dsps"],
         clocks=results["clocks"],
         critical_path=results["critical_path"],
+        seed=max(placements, key=lambda p: p["fmax_mhz"] or 0)["seed"],
+        placements=placements,
         dsp_timing=DSP_TIMING[family],
         unregistered_dsps=unregistered,
         uart=uart_figures(baud, config.max_width),
@@ -166,6 +178,16 @@ class _Parser(argparse.ArgumentParser):
 
     def error(self, message):
         self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def _seeds(text):
+    """``--seeds``: comma-separated integers, at least one."""
+    try:
+        seeds = tuple(int(part) for part in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"seeds must be comma-separated integers, "
+                                         f"not {text!r}") from None
+    return seeds
 
 
 def detector_config(args: argparse.Namespace) -> HarrisConfig:
@@ -189,8 +211,8 @@ def board_main(*, board: str, make_top: Callable[[argparse.Namespace], BoardTop]
         ``make_top(args) -> (platform, top, config, clock_hz)`` from the parsed arguments;
         ``clock_hz`` is the clock the PLL really makes.
     defaults : dict
-        Default ``max_width``, ``gaussian``, ``clock_mhz`` and ``baud``, and the front-end
-        units (``cell``, 0 for none, ``per_cell``, ``subpixel``, ``budget_unit``).
+        Default ``max_width``, ``gaussian``, ``clock_mhz``, ``baud`` and ``seeds``, and the
+        front-end units (``cell``, 0 for none, ``per_cell``, ``subpixel``, ``budget_unit``).
     synth_opts : sequence of str
         Default extra synthesis options.
     variants : iterable of str or None
@@ -232,6 +254,10 @@ def board_main(*, board: str, make_top: Callable[[argparse.Namespace], BoardTop]
                         help="UART rate (default %(default)s)")
     parser.add_argument("--synth-opts", default=" ".join(synth_opts),
                         help="extra Yosys synth options (default %(default)r)")
+    parser.add_argument("--seeds", type=_seeds, default=defaults["seeds"],
+                        help="nextpnr placement seeds, comma-separated, tried in turn until "
+                             "one meets timing (default "
+                             f"{','.join(map(str, defaults['seeds']))})")
     parser.add_argument("--program", action="store_true", help="program the board after building")
     args = parser.parse_args(argv)
 
@@ -254,7 +280,8 @@ def board_main(*, board: str, make_top: Callable[[argparse.Namespace], BoardTop]
     try:
         report = build_board(platform, top, board=board, out_dir=args.out, config=config,
                              clock_hz=clock_hz, baud=args.baud,
-                             synth_opts=args.synth_opts.split(), program=args.program)
+                             synth_opts=args.synth_opts.split(), seeds=args.seeds,
+                             program=args.program)
     except subprocess.CalledProcessError as e:
         print(f"{parser.prog}: error: the toolchain failed ({e.cmd!r} returned {e.returncode}); "
               f"see {os.path.join(args.out, 'build')}", file=sys.stderr)

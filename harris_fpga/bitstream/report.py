@@ -224,6 +224,12 @@ def _path_line(path):
             f"({path['to_input']})")
 
 
+def _placement_line(placements):
+    tried = ", ".join(f"seed {p['seed']} {p['fmax_mhz']:.2f} MHz"
+                      + (" (met)" if p["met"] else "") for p in placements)
+    return f"  placement {len(placements)} tried: {tried}" if placements else "  placement: none"
+
+
 def format_summary(report):
     """One screen of text from a board's report dict."""
     lines = [
@@ -236,6 +242,7 @@ def format_summary(report):
         f"  clock   {report['clock_mhz']:.2f} MHz target, {report['fmax_mhz']:.2f} MHz reached "
         f"-> timing {'met' if report['timing_met'] else 'FAILED'}",
         _path_line(report.get("critical_path")),
+        _placement_line(report.get("placements", [])),
     ]
     for key, label in (("luts", "LUTs"), ("ffs", "FFs"), ("brams", "BRAMs"), ("dsps", "DSPs")):
         used, avail = report[key]["used"], report[key]["available"]

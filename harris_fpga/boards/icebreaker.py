@@ -33,7 +33,7 @@ from ..serial.top import SerialDetector
 #: (``--cell 32``, ``--budget-unit``), whose memories need block RAM; ``--subpixel`` needs
 #: none, and with the tables in block RAM is untried.
 DEFAULTS = dict(max_width=1024, gaussian=3, clock_mhz=42.0, baud=3_000_000,
-                cell=0, per_cell=1, subpixel=False, budget_unit=False)
+                seeds=(1, 2, 3, 4), cell=0, per_cell=1, subpixel=False, budget_unit=False)
 
 #: SB_MAC16 blocks on the UP5K.
 DSPS = 8

@@ -38,7 +38,7 @@ DEFAULT_VARIANT = "85F"
 #: enable; aimed at 150 MHz, a build of the design a change earlier reached 128.35 MHz
 #: (docs/timing.md). 1080p60 with CEA-861 blanking needs 148.5 MHz; 120 MHz carries 1080p at
 #: 48 frames/s with CEA-861 blanking, and 720p at 60 (74.25 MHz).
-DEFAULTS = dict(max_width=1920, gaussian=5, clock_mhz=120.0, baud=3_000_000,
+DEFAULTS = dict(max_width=1920, gaussian=5, clock_mhz=120.0, baud=3_000_000, seeds=(1, 2),
                 cell=32, per_cell=8, subpixel=True, budget_unit=True)
 
 #: How this board builds the detector: Yosys maps neither a multiplier's registers nor a block

@@ -60,6 +60,8 @@ def test_ulx3s_smoke(variant):
     (["--out", "x", "--baud", "50000000"], "Baud rate 50000000 is too high for a 42000000.0 Hz"),
     (["--out", "x", "--baud", "5000000"], "Baud rate 5000000 is 5.0% off at 42000000.0 Hz"),
     (["--out", "x", "--max-width", "1"], "max_width must be an integer in 2..65535"),
+    (["--out", "x", "--seeds", "1,x"], "seeds must be comma-separated integers, not '1,x'"),
+    (["--out", "x", "--seeds", ""], "seeds must be comma-separated integers, not ''"),
     ([], "the following arguments are required: --out"),
     (["--out", "FILE/x"], "cannot create"),
 ])
@@ -173,6 +175,13 @@ def _check_report(out, result, report, *, family):
     path = report["critical_path"]
     assert path == parsed["critical_path"] and path["delay_ns"] <= 1e3 / report["clock_mhz"]
     assert path["from"] in result.stdout and "timing met" in result.stdout
+    # The sweep stopped at the first seed that met timing, kept it, and kept each seed's log.
+    placements = report["placements"]
+    assert [p["met"] for p in placements] == [False] * (len(placements) - 1) + [True]
+    assert (report["seed"], report["fmax_mhz"]) == (placements[-1]["seed"],
+                                                    placements[-1]["fmax_mhz"])
+    assert all((build / f"top.seed{p['seed']}.tim").is_file() for p in placements)
+    assert f"seed {report['seed']} {report['fmax_mhz']:.2f} MHz (met)" in result.stdout
     # Each step is announced with its time; Yosys's own chatter is not shown as a warning.
     assert list(report["steps_s"]) == ["synthesis", "place and route", "pack"]
     assert all(f"{step} done in" in result.stdout for step in report["steps_s"])
