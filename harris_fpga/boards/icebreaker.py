@@ -21,19 +21,20 @@ from ..bitstream.clocks import ice40_pll, pll_domain
 from ..serial.top import SerialDetector
 
 #: Defaults: 1024-pixel lines, the 3×3 window, 3 Mbaud (the FT2232H runs it reliably) and a
-#: 42 MHz core clock (an exact 14 clocks per bit), at which the build has been measured to meet
-#: timing: it reaches 45.66 MHz there. Aimed at 48 MHz (12 MHz × 4) it reaches 46.97 MHz and
-#: aimed at 45 MHz 43.96 (45.83 with nextpnr's seed 2), each stopped by a path of 3 to 5
-#: logic levels with 14 to 17 ns of routing (docs/timing.md). 42 MHz carries 800×600 at 60
-#: frames/s with VESA blanking (a 40 MHz pixel clock) and 640×480 at 60 (25.175 MHz).
+#: 45 MHz core clock (an exact 15 clocks per bit), the highest clock with a whole number of
+#: clocks per bit below 48 MHz, at which the build meets timing with the second of its
+#: placement seeds: 45.83 MHz (44.66 with the first). Aimed at 48 MHz (12 MHz × 4), seeds 1
+#: to 6 reach 43.43 to 47.66 MHz, each stopped by a path of 3 to 5 logic levels with 14 to 17
+#: ns of routing (docs/timing.md). 45 MHz carries 800×600 at 60 frames/s with VESA blanking (a
+#: 40 MHz pixel clock) and 640×480 at 60 (25.175 MHz).
 #: 1024 rather than 640: the line buffers then fill their block RAMs exactly, so no read-data
 #: multiplexers join part-used RAMs, which costs fewer logic cells; 1280 needs more block RAM
 #: than the UP5K has. The logic squares' tables take the other 12 block RAMs, so the 5×5 window
 #: (10 such squares) does not fit, and neither do the grid selection and the budget unit
 #: (``--cell 32``, ``--budget-unit``), whose memories need block RAM; ``--subpixel`` needs
 #: none, and with the tables in block RAM is untried.
-DEFAULTS = dict(max_width=1024, gaussian=3, clock_mhz=42.0, baud=3_000_000,
-                seeds=(1, 2, 3, 4), cell=0, per_cell=1, subpixel=False, budget_unit=False)
+DEFAULTS = dict(max_width=1024, gaussian=3, clock_mhz=45.0, baud=3_000_000,
+                seeds=(1, 2, 3, 4, 5, 6), cell=0, per_cell=1, subpixel=False, budget_unit=False)
 
 #: SB_MAC16 blocks on the UP5K.
 DSPS = 8
