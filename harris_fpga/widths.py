@@ -46,7 +46,7 @@ is k's denominator; ``k < 1/4`` keeps ``k·trace² < 2**30``.
 __all__ = [
     "GRAY_BITS", "GRAD_BITS", "SQUARE_BITS", "CROSS_BITS", "G_EXTRA_SHIFT", "G_DIAG_BITS",
     "G_CROSS_BITS", "DET_BITS", "TRACE_BITS", "SCORE_BITS", "SQUARE_MAX", "G_DIAG_MAX",
-    "G_CROSS_MIN", "binomial", "g_shift", "score_bounds",
+    "G_CROSS_MIN", "DET_MIN", "DET_MAX", "binomial", "g_shift", "score_bounds",
     "SUBPIXEL_BITS", "SUBPIXEL_NORM", "DIFF_BITS", "OFFSET_BITS",
     "HIST_MANTISSA", "HIST_BINS", "HIST_COUNT_BITS", "BUDGET_BITS", "BUDGET_STEP", "hist_bin",
     "hist_floor",
@@ -80,6 +80,8 @@ BUDGET_STEP = 2            # a short frame lowers its threshold by 2**2 × its c
 SQUARE_MAX = 1020 ** 2
 G_DIAG_MAX = SQUARE_MAX >> G_EXTRA_SHIFT          # 32 512
 G_CROSS_MIN = (-SQUARE_MAX) >> G_EXTRA_SHIFT      # -32 513
+DET_MIN = -(G_CROSS_MIN ** 2)                      # gxx·gyy = 0, gxy = G_CROSS_MIN
+DET_MAX = G_DIAG_MAX ** 2                          # gxx = gyy = G_DIAG_MAX, gxy = 0
 
 
 def binomial(size):
@@ -101,8 +103,8 @@ def score_bounds(config):
     For k < 1/4, ``ac − k(a + c)²`` grows with both a and c, so the maximum is at
     a = c = max, b = 0; the minimum is at c = 0, a = max, b = min.
     """
-    lo = -(G_CROSS_MIN ** 2) - ((config.k_num * G_DIAG_MAX ** 2) >> config.k_shift)
-    hi = G_DIAG_MAX ** 2 - ((config.k_num * (2 * G_DIAG_MAX) ** 2) >> config.k_shift)
+    lo = DET_MIN - ((config.k_num * G_DIAG_MAX ** 2) >> config.k_shift)
+    hi = DET_MAX - ((config.k_num * (2 * G_DIAG_MAX) ** 2) >> config.k_shift)
     return lo, hi
 
 

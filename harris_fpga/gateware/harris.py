@@ -97,8 +97,8 @@ class HarrisExtractor(Stage):
             m.d.comb += [unit.a.eq(a), unit.b.eq(b), unit.en.eq(advance)]
             return unit.p
 
-        ac = product("ac", v.gxx, v.gyy, range(fx.G_DIAG_MAX ** 2 + 1))
-        bb = product("bb", v.gxy, v.gxy, range(fx.G_CROSS_MIN ** 2 + 1))
+        ac = product("ac", v.gxx, v.gyy, range(fx.DET_MAX + 1))
+        bb = product("bb", v.gxy, v.gxy, range(-fx.DET_MIN + 1))
 
         # Clocks 1 and 2: the trace, and the taps beside the products.
         f, first = stage(m, self.i, data.StructLayout({"trace": fx.TRACE,
@@ -126,11 +126,10 @@ class HarrisExtractor(Stage):
         sh = cfg.k_shift
         hi, lo = tt[sh:], tt[:sh]
         hi_max = self._tt_max >> sh
-        det_min, det_max = -fx.G_CROSS_MIN ** 2, fx.G_DIAG_MAX ** 2
         dv = dets.payload.value
         parts = sum_stages(m, dets, {
             "big": ([dv.det, *map(Minus, shifted_terms(hi, cfg.k_num))],
-                    range(det_min - cfg.k_num * hi_max, det_max + 1)),
+                    range(fx.DET_MIN - cfg.k_num * hi_max, fx.DET_MAX + 1)),
             "lo": (shifted_terms(lo, cfg.k_num), range(cfg.k_num * ((1 << sh) - 1) + 1)),
         }, (dv.taps, self._taps_layout), name="k", per_clock=_K_TERMS)
         pv = parts.payload.value

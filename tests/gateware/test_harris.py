@@ -31,6 +31,10 @@ def test_score_lower_upper_intermediate():
         lo, hi = fx.score_bounds(cfg)
         assert want.min() == lo and want.max() == hi       # the worst cases were driven
         assert -2 ** 31 <= lo and hi < 2 ** 31
+    # The determinant's extremes were driven too, and fit its shape.
+    det = [a * c - b * b for a, c, b in cases]
+    assert (min(det), max(det)) == (fx.DET_MIN, fx.DET_MAX)
+    assert -2 ** (fx.DET_BITS - 1) <= fx.DET_MIN and fx.DET_MAX < 2 ** (fx.DET_BITS - 1)
 
 
 def _gaussian_layout(taps=False):
