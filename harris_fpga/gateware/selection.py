@@ -403,13 +403,22 @@ class GridSelection(wiring.Component):
         m.d.comb += e_taken.eq(out_free & ~bypass & e_offer)
 
         # The emitter's word: loaded from its bank's read, flag included, and shifted as each
-        # entry is taken (one mux per entry, not per index).
-        m.d.comb += e_clear.eq(e_latch)
+        # entry is taken (one mux per entry, not per index). The shift's enable reaches every
+        # flip-flop of the word, so it is one LUT of flip-flops: `e_go` is `e_sending` with no
+        # corner passing straight through, kept from both flags' next values (a 150 MHz
+        # ULX3S build stopped on the enable decoded from `o.valid`, `bypass` and `e_sending`,
+        # 7.7 ns, 3 logic levels).
+        e_go = Signal()
+        e_sending_next = Signal()
+        bypass_next = Mux(advance, fm.valid & fm.bypass, bypass)
+        m.d.comb += [e_clear.eq(e_latch), e_sending_next.eq(e_sending)]
+        m.d.sync += [e_sending.eq(e_sending_next), e_go.eq(e_sending_next & ~bypass_next)]
         with m.If(e_latch):
             read = Mux(e_bank, banks[1].r_data, banks[0].r_data)
-            m.d.sync += [e_word.eq(read[:word.size]), e_k.eq(0), e_sending.eq(read[word.size])]
-        with m.Elif(e_sending & out_free & ~bypass):
-            m.d.sync += [e_word.eq(e_word.as_value() >> entry.size), e_k.eq(e_k + 1),
-                         e_sending.eq((e_k != k_max - 1) & (e_word[1].score != 0)
-                                      if k_max > 1 else 0)]
+            m.d.sync += [e_word.eq(read[:word.size]), e_k.eq(0)]
+            m.d.comb += e_sending_next.eq(read[word.size])
+        with m.Elif(e_go & out_free):
+            m.d.sync += [e_word.eq(e_word.as_value() >> entry.size), e_k.eq(e_k + 1)]
+            m.d.comb += e_sending_next.eq((e_k != k_max - 1) & (e_word[1].score != 0)
+                                          if k_max > 1 else 0)
         return m
