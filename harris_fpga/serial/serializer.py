@@ -12,6 +12,7 @@ from amaranth.lib.wiring import In, Out
 from .. import fixedpoint as fx
 from ..config import HarrisConfig
 from ..gateware.layouts import Corner
+from ..gateware.stream import datapath
 from ..wire import CORNER, END, START, TAG_CORNER, TAG_END, TAG_START
 from .parser import CRC16, FrameStart, FrameSummary
 
@@ -74,6 +75,7 @@ class RecordSerializer(wiring.Component):
             "summary": In(stream.Signature(FrameSummary)),
             "o": Out(stream.Signature(8)),
         })
+        datapath(self.o)
 
     @property
     def config(self):
@@ -92,7 +94,13 @@ class RecordSerializer(wiring.Component):
 
         start, corner, summary = self.start.payload, self.corners.payload, self.summary.payload
         # Non-maximum suppression leaves at most one corner per 2×2 block of pixels.
-        count = Signal(((cfg.max_width + 1) // 2 * 0x8000).bit_length())
+        # The reset reaches only the flags that say what is on offer or under way (`valid`,
+        # `at`, `fetch`, …): the record's kind, its byte, `last` and the count are each set as
+        # a record begins, before anything reads them. A register given both a reset and a
+        # constant to load has the two ORed into its reset input by a LUT, and on the ULX3S
+        # the reset net's long first hop then ran through it (a 150 MHz build stopped there,
+        # into `chosen`, `kind` and `last`, 7.8 ns).
+        count = Signal(((cfg.max_width + 1) // 2 * 0x8000).bit_length(), reset_less=True)
         records = {
             "S": _record(START, {"tag": TAG_START, "width": start.width, "height": start.height}
                          | board_fields(cfg)),
@@ -107,12 +115,12 @@ class RecordSerializer(wiring.Component):
         }
         kinds = list(records)
 
-        kind = Signal(range(len(kinds)))
+        kind = Signal(range(len(kinds)), reset_less=True)
         # The byte's place in its record, one-hot: each record's byte is picked by an AND-OR of
         # its flip-flops, not by a decoder shared by every record (a 48 MHz build's critical
         # path ran from a binary index through that decoder into `fetched_E`, 23.5 ns).
         at = Signal(max(len(value) for value in records.values()) // 8, init=1)
-        last = Signal()                          # the byte on offer is its record's last
+        last = Signal(reset_less=True)           # the byte on offer is its record's last
         fetch = Signal()                         # the next byte is being fetched: step 1
         refill = Signal()                        # and step 2
         corner_sent = Signal()
@@ -182,9 +190,11 @@ class RecordSerializer(wiring.Component):
         # The next record is chosen a clock before it begins, into a one-hot register: while
         # the serializer is idle nothing it holds changes and no item it has on offer goes, so
         # the choice still holds a clock later, and the inputs' decoding stays off the paths
-        # into `kind` and the byte on offer.
+        # into `kind` and the byte on offer. It needs no reset: it clears itself the clock
+        # after a choice, and while the reset holds the serializer's flags and its inputs'
+        # `valid` low it chooses nothing.
         choices = ("CRC", "S", "C", "E", "skip")
-        chosen = Signal(len(choices))
+        chosen = Signal(len(choices), reset_less=True)
         choice = Signal(len(choices))
         with m.If(crc_next):
             m.d.comb += choice.eq(1 << choices.index("CRC"))
