@@ -25,22 +25,42 @@ class Request(data.Struct):
     threshold: THRESHOLD
 
 
-def _length(m, value, name):
-    """The bit length of ``value`` (0 for 0), as a priority encoder."""
+#: Bits of a value whose bit length the first clock of :func:`hist_bin` works out alone.
+_GROUP = 8
+
+
+def _length(m, value, name, en):
+    """The bit length of ``value`` (0 for 0), a clock later: the bit length of each group of
+    :data:`_GROUP` bits, then the top group's that is not 0. A priority encoder over the whole
+    value in one clock is a chain of multiplexers as long as it is wide (a 150 MHz ULX3S build
+    stopped on the score's, 7.5 ns, 6 logic levels).
+    """
     length = Signal(range(len(value) + 1), name=name)
-    for bit in range(len(value)):
-        with m.If(value[bit]):
-            m.d.comb += length.eq(bit + 1)
+    groups = []
+    for low in range(0, len(value), _GROUP):
+        bits = value[low:low + _GROUP]
+        group = Signal(length.shape(), name=f"{name}_{low}")   # its bit length in the value
+        nonzero = Signal(name=f"{name}_{low}_nonzero")
+        with m.If(en):
+            m.d.sync += [group.eq(0), nonzero.eq(bits.any())]
+            for bit in range(len(bits)):
+                with m.If(bits[bit]):
+                    m.d.sync += group.eq(low + bit + 1)
+        groups.append((nonzero, group))
+    for nonzero, group in groups:
+        with m.If(nonzero):
+            m.d.comb += length.eq(group)
     return length
 
 
 def hist_bin(m, value, name, *, en=1):
     """:func:`harris_fpga.fixedpoint.hist_bin` of an unsigned value, in the register it
-    returns, three clocks (enabled by ``en``) after ``value``: the bit length (a priority
-    encoder), then the shift it gives (a subtraction), then the shift (a barrel shifter), as
-    any two of them in one clock do not fit 150 MHz.
+    returns, four clocks (enabled by ``en``) after ``value``: the bit length (a priority
+    encoder, in two clocks), then the shift it gives (a subtraction), then the shift (a barrel
+    shifter), as any two of them in one clock do not fit 150 MHz.
     """
-    length = _length(m, value, f"{name}_length")
+    length = _length(m, value, f"{name}_length", en)
+    early = Signal(value.shape(), name=f"{name}_early")
     held = Signal(value.shape(), name=f"{name}_value")
     held_length = Signal(length.shape(), name=f"{name}_held_length")
     shifted = Signal(value.shape(), name=f"{name}_shifted")
@@ -49,7 +69,7 @@ def hist_bin(m, value, name, *, en=1):
     exponent = Signal(_CODE, name=f"{name}_exponent")       # the code's top bits, when wide
     code = Signal(_CODE, name=name)
     with m.If(en):
-        m.d.sync += [held.eq(value), held_length.eq(length),
+        m.d.sync += [early.eq(value), held.eq(early), held_length.eq(length),
                      shifted.eq(held), wide.eq(held_length > _M),
                      shift.eq(held_length - 1 - _M), exponent.eq((held_length - _M) << _M),
                      code.eq(Mux(wide, exponent | (shifted >> shift)[:_M], shifted))]
@@ -116,16 +136,16 @@ class CornerBudget(wiring.Component):
                          self.o.payload.eq(self.i.payload)]
         take = self.i.valid & self.i.ready
         counted = take & self.i.payload.corner
-        # A: the score; L, S: its bit length and shift; B: its bin, read; then `lat` clocks
-        # to the count on the port, a clock that registers it (forwarded) and works out + 1,
-        # and the write stage.
-        a_valid, a_score = Signal(), Signal(fx.SCORE.width - 1)
+        # A: its groups' bit lengths; L, S: the score's bit length and shift; B: its bin,
+        # read; then `lat` clocks to the count on the port, a clock that registers it
+        # (forwarded) and works out + 1, and the write stage.
+        a_valid = Signal()
         l_valid = Signal()
         sh_valid = Signal()
         b_valid = Signal()
-        b_code = hist_bin(m, a_score, "score_bin")
-        m.d.sync += [a_valid.eq(counted), a_score.eq(self.i.payload.score),
-                     l_valid.eq(a_valid), sh_valid.eq(l_valid), b_valid.eq(sh_valid)]
+        b_code = hist_bin(m, self.i.payload.score[:fx.SCORE.width - 1], "score_bin")
+        m.d.sync += [a_valid.eq(counted), l_valid.eq(a_valid), sh_valid.eq(l_valid),
+                     b_valid.eq(sh_valid)]
         # c_valid[k], c_code[k]: the bin read k clocks ago; the last is the write stage's.
         c_valid = [b_valid] + [Signal(name=f"c_valid{k}") for k in range(1, lat + 3)]
         c_code = [b_code] + [Signal(_CODE, name=f"c_code{k}") for k in range(1, lat + 3)]
