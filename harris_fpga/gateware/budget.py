@@ -209,6 +209,9 @@ class CornerBudget(wiring.Component):
         lowered = Signal(signed(_CODE.width + 2 + fx.BUDGET_STEP))
         chosen = Signal(_CODE)
 
+        # The SCAN state, a flip-flop of its own: it picks the memory's address, and decoded
+        # from the state it ran into the read address (a 150 MHz ULX3S build stopped there,
+        # 7.5 ns).
         scanning = Signal()
         m.d.comb += [
             hist.r_addr.eq(Mux(scanning, j, b_code)),
@@ -229,7 +232,7 @@ class CornerBudget(wiring.Component):
                                  fallback.eq(self.request.payload.threshold)]
                     with m.If(primed):
                         m.d.sync += [j.eq(fx.HIST_BINS - 1), found.eq(0), total.eq(0),
-                                     q_valid.eq(0), t_valid.eq(0)]
+                                     q_valid.eq(0), t_valid.eq(0), scanning.eq(1)]
                         m.d.sync += [v.eq(0) for v in s_valid]
                         m.next = "SCAN"
                     with m.Else():
@@ -238,7 +241,6 @@ class CornerBudget(wiring.Component):
             with m.State("SCAN"):
                 # Bin j is read; the count of s_bin[-1] is on the port (and is cleared), that
                 # of q_bin in q_count; total holds the sum from the top down to t_bin.
-                m.d.comb += scanning.eq(1)
                 m.d.sync += [
                     s_valid[0].eq(j != 0), s_bin[0].eq(j), j.eq(Mux(j == 0, 0, j - 1)),
                     q_valid.eq(s_valid[-1]), q_bin.eq(s_bin[-1]), q_count.eq(hist.r_data),
@@ -260,6 +262,7 @@ class CornerBudget(wiring.Component):
                 for v in s_valid:
                     idle = idle & ~v
                 with m.If(idle):
+                    m.d.sync += scanning.eq(0)
                     m.next = "LOWER"
             # One carry chain a clock: the deficit, at least one bin, the bins lowered.
             with m.State("LOWER"):
