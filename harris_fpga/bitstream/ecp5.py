@@ -9,6 +9,9 @@ them here, with the registers on, in the shapes the core's
 as those classes', so a simulation of the core describes this build cycle for cycle.
 """
 
+import operator
+from functools import reduce
+
 from amaranth.hdl import (Cat, ClockSignal, Const, Elaboratable, Instance, Module, Mux, Shape,
                           Signal, Value)
 from amaranth.lib.fifo import FIFOInterface
@@ -114,8 +117,14 @@ class ECP5DistributedFIFO(Elaboratable, FIFOInterface):
     into the frame parser's sync-word comparisons (8.9 ns). Whether the storage is full or
     empty is kept in flip-flops, set from the next level, rather than the level compared when
     the flags are needed: the write's comparison ran into the enables of the RAM's sixteen
-    blocks (8.0 ns).
+    blocks (8.0 ns). The storage is a memory per 16 words, one LUT RAM deep, and the read picks
+    its word by a one-hot register of the block that holds the head, an AND-OR: decoded from
+    the read address, the multiplexer across the blocks took four LUTs after the RAM
+    (7.5 ns).
     """
+
+    #: Words in a LUT RAM (``DPR16X4``).
+    BLOCK = 16
 
     def __init__(self, *, width, depth):
         if depth < 2:
@@ -134,14 +143,26 @@ class ECP5DistributedFIFO(Elaboratable, FIFOInterface):
         m.d.comb += [self.w_rdy.eq(not_full), self.level.eq(level + self.r_rdy),
                      self.w_level.eq(self.level), self.r_level.eq(self.level)]
 
-        m.submodules.storage = storage = Memory(shape=self.width, depth=inner_depth, init=[])
-        storage.attrs["ram_style"] = "distributed"
-        w_port = storage.write_port()
-        r_port = storage.read_port(domain="sync")
         produce = Signal(range(inner_depth))
         consume = Signal(range(inner_depth))
-        m.d.comb += [w_port.addr.eq(produce), w_port.data.eq(self.w_data), w_port.en.eq(do_write),
-                     r_port.addr.eq(consume), r_port.en.eq(do_read), self.r_data.eq(r_port.data)]
+        blocks = -(-inner_depth // self.BLOCK)
+        head = Signal(blocks, init=1)               # the block at `consume`, one-hot
+        words = []
+        for b in range(blocks):
+            depth = min(self.BLOCK, inner_depth - b * self.BLOCK)
+            m.submodules[f"storage{b}"] = storage = Memory(shape=self.width, depth=depth,
+                                                           init=[])
+            storage.attrs["ram_style"] = "distributed"
+            w_port = storage.write_port()
+            r_port = storage.read_port(domain="comb")
+            m.d.comb += [w_port.addr.eq(produce), w_port.data.eq(self.w_data),
+                         w_port.en.eq(do_write & (produce // self.BLOCK == b)),
+                         r_port.addr.eq(consume)]
+            words.append(r_port.data & head[b].replicate(self.width))
+        r_data = Signal(self.width, reset_less=True)
+        m.d.comb += self.r_data.eq(r_data)
+        with m.If(do_read):
+            m.d.sync += r_data.eq(reduce(operator.or_, words))
 
         def step(counter):
             return Mux(counter == inner_depth - 1, 0, counter + 1)
@@ -150,6 +171,8 @@ class ECP5DistributedFIFO(Elaboratable, FIFOInterface):
             m.d.sync += produce.eq(step(produce))
         with m.If(do_read):
             m.d.sync += consume.eq(step(consume))
+            with m.If((consume % self.BLOCK == self.BLOCK - 1) | (consume == inner_depth - 1)):
+                m.d.sync += head.eq(head.rotate_left(1))
         level_next = Signal.like(level)
         m.d.comb += level_next.eq(level + do_write - do_read)
         m.d.sync += [level.eq(level_next), not_full.eq(level_next != inner_depth),

@@ -10,7 +10,7 @@ from amaranth.sim import Simulator
 from harris_fpga.bitstream.ecp5 import ECP5DistributedFIFO
 
 
-@pytest.mark.parametrize("depth", [2, 3, 5, 16])
+@pytest.mark.parametrize("depth", [2, 3, 5, 16, 17, 18, 40, 256])
 def test_distributed_fifo_is_sync_fifo_buffered(depth):
     m = Module()
     m.submodules.dut = dut = ECP5DistributedFIFO(width=8, depth=depth)
