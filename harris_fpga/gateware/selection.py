@@ -159,6 +159,9 @@ class GridSelection(wiring.Component):
         # Emitter state, per bank. A bank is claimed as its last pixel is taken, full once it
         # has been written, free again when emitted.
         claimed = Signal(2)
+        claimed_next = Signal(2)
+        m.d.comb += claimed_next.eq(claimed)
+        m.d.sync += claimed.eq(claimed_next)
         full = Signal(2)
         last = Signal(2)
         bank_y = [Signal(COORD, name=f"bank_y{b}") for b in range(2)]
@@ -178,7 +181,12 @@ class GridSelection(wiring.Component):
         advance = Signal(init=1)
         hazard = Signal()
         p = self.i.payload
-        m.d.comb += self.i.ready.eq(advance & ~hazard & ~claimed.bit_select(bank, 1))
+        # Whether the fill's bank is claimed is a flip-flop of its own, kept from both next
+        # values, so that the input's ready is a LUT of three flip-flops: with the bank's bit
+        # picked from `claimed` the skid buffer before the selection stopped a 150 MHz ULX3S
+        # build on its enables, from `advance` through the ready (7.9 ns, 4 logic levels).
+        bank_claimed = Signal()
+        m.d.comb += self.i.ready.eq(advance & ~hazard & ~bank_claimed)
         take = self.i.valid & self.i.ready
 
         # Taking the pixel, and the read of its cell.
@@ -209,7 +217,7 @@ class GridSelection(wiring.Component):
             m.d.sync += bypass.eq(fm.valid & fm.bypass)
         m.d.sync += hazard.eq(take & corner & ~self.all_maxima & p.eol & (col == 0) & ~band_end)
         with m.If(take & band_end & (~self.all_maxima | p.eof)):
-            m.d.sync += claimed.bit_select(bank, 1).eq(1)
+            m.d.comb += claimed_next.bit_select(bank, 1).eq(1)
         with m.If(take):
             m.d.sync += [lx.eq(Mux(lx == cell - 1, 0, lx + 1)), x.eq(x + 1)]
             with m.If(lx == cell - 1):
@@ -221,6 +229,8 @@ class GridSelection(wiring.Component):
                 m.d.sync += [bank.eq(~bank), band_y.eq(band_y + cell), ly.eq(0)]
             with m.If(p.eof):
                 m.d.sync += [y.eq(0), band_y.eq(0)]
+        bank_next = Mux(take & band_end, ~bank, bank)
+        m.d.sync += bank_claimed.eq(claimed_next.bit_select(bank_next, 1))
 
         # The merge: the new corner goes in at the first place it beats, shifting the rest
         # down (entries are sorted, strongest first; empty ones have score 0, below every
@@ -353,11 +363,11 @@ class GridSelection(wiring.Component):
                     ]
                     with m.If(e_taken):
                         m.d.comb += [full_next.bit_select(e_bank, 1).eq(0), e_bank_next.eq(~e_bank)]
-                        m.d.sync += claimed.bit_select(e_bank, 1).eq(0)
+                        m.d.comb += claimed_next.bit_select(e_bank, 1).eq(0)
                         m.next = "IDLE"
                 with m.Else():
                     m.d.comb += [full_next.bit_select(e_bank, 1).eq(0), e_bank_next.eq(~e_bank)]
-                    m.d.sync += claimed.bit_select(e_bank, 1).eq(0)
+                    m.d.comb += claimed_next.bit_select(e_bank, 1).eq(0)
                     m.next = "IDLE"
 
         # The output register next clock, and the fill's register before it.
