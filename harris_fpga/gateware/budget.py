@@ -77,8 +77,11 @@ def hist_bin(m, value, name, *, en=1):
 
 
 def _hist_floor(code):
-    """:func:`harris_fpga.fixedpoint.hist_floor`: the least value of a bin."""
-    big = ((1 << _M) | code[:_M]) << ((code >> _M) - 1).as_unsigned()
+    """:func:`harris_fpga.fixedpoint.hist_floor`: the least value of a bin. The mantissa goes
+    up by the exponent, then down by one, rather than up by the exponent less one: no
+    subtraction before the shifter.
+    """
+    big = (((1 << _M) | code[:_M]) << (code >> _M)) >> 1
     return Mux(code < (1 << _M), code, big)
 
 
@@ -197,6 +200,8 @@ class CornerBudget(wiring.Component):
         found_bin = Signal(_CODE)
         floor = Signal(THRESHOLD.width + 1)
         result = Signal(THRESHOLD)
+        special = Signal()                        # the answer is not a bin's floor
+        alternative = Signal(THRESHOLD)           # and is this
 
         # Codes for the rule below the histogram, computed while the bins are read.
         code_target = Signal(_CODE)
@@ -277,13 +282,18 @@ class CornerBudget(wiring.Component):
             with m.State("CHOOSE"):
                 m.d.sync += chosen.eq(Mux(found, found_bin, Mux(lowered < 1, 1, lowered)))
                 m.next = "FLOOR"
-            # The bin's floor, then less one, a shift and a subtraction in two clocks.
+            # The bin's floor, then less one, a shift and a subtraction in two clocks; whether
+            # the answer is the floor is registered with it, so the subtraction has a
+            # multiplexer of flip-flops after it (decided from `count == 0` in RESULT, a
+            # 150 MHz ULX3S build stopped there, 8.0 ns).
             with m.State("FLOOR"):
-                m.d.sync += floor.eq(_hist_floor(chosen))
+                m.d.sync += [floor.eq(_hist_floor(chosen)),
+                             special.eq((target == 0) | (~found & (count == 0))),
+                             alternative.eq(Mux(target == 0, fallback, 0))]
                 m.next = "RESULT"
             with m.State("RESULT"):
-                with m.If((target == 0) | (~found & (count == 0))):
-                    m.d.sync += result.eq(Mux(target == 0, fallback, 0))
+                with m.If(special):
+                    m.d.sync += result.eq(alternative)
                 with m.Else():
                     m.d.sync += result.eq(floor - 1)
                 m.next = "ANSWER"
