@@ -302,6 +302,8 @@ class GridSelection(wiring.Component):
         # ULX3S build stopped there, 9.1 ns, and on that comparison of the read, 8.5) or the
         # state decoded (8.3 ns).
         e_latch = Signal()
+        e_close = Signal()
+        e_done = Signal()
         e_sending = Signal()
         e_offer = Signal()
         e_record = Signal(Corner)
@@ -325,6 +327,7 @@ class GridSelection(wiring.Component):
             # after SCAN.
             with m.State("SCAN"):
                 with m.If(e_col == cur_cols):
+                    m.d.sync += [e_close.eq(cur_last), e_done.eq(~cur_last)]
                     m.next = "CLOSE_OR_DONE"
                 with m.Else():
                     m.next = "WAIT1" if lat > 1 else "LATCH"
@@ -353,22 +356,25 @@ class GridSelection(wiring.Component):
                     if self._offsets:
                         m.d.comb += [e_record.dx.eq(entry_k.dx), e_record.dy.eq(entry_k.dy)]
             with m.State("CLOSE_OR_DONE"):
-                with m.If(cur_last):
-                    m.d.comb += [
-                        e_offer.eq(1),
-                        e_record.x.eq(Mux(e_bank, last_x[1], last_x[0])),
-                        e_record.y.eq(Mux(e_bank, last_y[1], last_y[0])),
-                        e_record.score.eq(self.threshold),
-                        e_record.eof.eq(1),
-                    ]
-                    with m.If(e_taken):
-                        m.d.comb += [full_next.bit_select(e_bank, 1).eq(0), e_bank_next.eq(~e_bank)]
-                        m.d.comb += claimed_next.bit_select(e_bank, 1).eq(0)
-                        m.next = "IDLE"
-                with m.Else():
-                    m.d.comb += [full_next.bit_select(e_bank, 1).eq(0), e_bank_next.eq(~e_bank)]
-                    m.d.comb += claimed_next.bit_select(e_bank, 1).eq(0)
+                with m.If(e_done | e_taken):
                     m.next = "IDLE"
+
+        # CLOSE_OR_DONE, as the flip-flops `e_close` (the frame's closing record to send) and
+        # `e_done` (none), set as the state is entered: the bank's release, into `claimed`,
+        # `full` and the emitter's bank, is then a few gates of flip-flops (decoded from the
+        # state and the bank's `last` it stopped a 150 MHz ULX3S build, 7.4 ns).
+        with m.If(e_close):
+            m.d.comb += [
+                e_offer.eq(1),
+                e_record.x.eq(Mux(e_bank, last_x[1], last_x[0])),
+                e_record.y.eq(Mux(e_bank, last_y[1], last_y[0])),
+                e_record.score.eq(self.threshold),
+                e_record.eof.eq(1),
+            ]
+        with m.If(e_done | (e_close & out_free & ~bypass)):
+            m.d.comb += [full_next.bit_select(e_bank, 1).eq(0), e_bank_next.eq(~e_bank),
+                         claimed_next.bit_select(e_bank, 1).eq(0)]
+            m.d.sync += [e_close.eq(0), e_done.eq(0)]
 
         # The output register next clock, and the fill's register before it.
         advance_next = Signal()
