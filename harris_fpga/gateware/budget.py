@@ -179,11 +179,22 @@ class CornerBudget(wiring.Component):
         m.d.sync += b_count.eq(forwarded)
         with m.If(counted):
             m.d.sync += count.eq(Mux(count == top, top, count + 1))
+        collecting_next = Signal()
+        m.d.comb += collecting_next.eq(collecting)
+        m.d.sync += collecting.eq(collecting_next)
         with m.If(take & self.i.payload.eof):
-            m.d.sync += [collecting.eq(0), primed.eq(1)]
-        counting = a_valid | l_valid | sh_valid | b_valid
-        for v in c_valid[1:]:
-            counting = counting | v
+            m.d.comb += collecting_next.eq(0)
+            m.d.sync += primed.eq(1)
+        # Whether no corner is being collected or counted, for the request's ready, is a
+        # flip-flop kept from the next values: worked out from the counting pipeline's valid
+        # flags it ran, with the request's handshake, across the device (a 150 MHz ULX3S
+        # build stopped there, from the request's valid to its reset, 8.3 ns).
+        valids = [a_valid, l_valid, sh_valid, *c_valid]
+        counting_next = counted
+        for v in valids[:-1]:
+            counting_next = counting_next | v
+        quiet = Signal(init=1)
+        m.d.sync += quiet.eq(~collecting_next & ~counting_next)
 
         # Scan state.
         target = Signal(fx.BUDGET)
@@ -231,7 +242,7 @@ class CornerBudget(wiring.Component):
         m.d.comb += self.next.payload.eq(result)
         with m.FSM():
             with m.State("READY"):
-                m.d.comb += self.request.ready.eq(~collecting & ~counting)
+                m.d.comb += self.request.ready.eq(quiet)
                 with m.If(self.request.valid & self.request.ready):
                     m.d.sync += [target.eq(self.request.payload.target),
                                  fallback.eq(self.request.payload.threshold)]
@@ -300,6 +311,7 @@ class CornerBudget(wiring.Component):
             with m.State("ANSWER"):
                 m.d.comb += self.next.valid.eq(1)
                 with m.If(self.next.ready):
-                    m.d.sync += [last_threshold.eq(result), count.eq(0), collecting.eq(1)]
+                    m.d.sync += [last_threshold.eq(result), count.eq(0)]
+                    m.d.comb += collecting_next.eq(1)
                     m.next = "READY"
         return m
