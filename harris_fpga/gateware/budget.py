@@ -30,49 +30,58 @@ _GROUP = 8
 
 
 def _length(m, value, name, en):
-    """The bit length of ``value`` (0 for 0), a clock later: the bit length of each group of
-    :data:`_GROUP` bits, then the top group's that is not 0. A priority encoder over the whole
-    value in one clock is a chain of multiplexers as long as it is wide (a 150 MHz ULX3S build
-    stopped on the score's, 7.5 ns, 6 logic levels).
+    """The bit length of ``value`` (0 for 0) and the shift that leaves its top ``_M + 1``
+    bits (0 if it has no more), a clock later: each group of :data:`_GROUP` bits's, then the
+    top non-zero group's. A priority encoder over the whole value in one clock is a chain of
+    multiplexers as long as it is wide (a 150 MHz ULX3S build stopped on the score's, 7.5 ns,
+    6 logic levels); the shift is a constant per bit, so no subtraction follows it.
     """
     length = Signal(range(len(value) + 1), name=name)
+    shift = Signal(range(len(value)), name=f"{name}_shift")
     groups = []
     for low in range(0, len(value), _GROUP):
         bits = value[low:low + _GROUP]
         group = Signal(length.shape(), name=f"{name}_{low}")   # its bit length in the value
+        group_shift = Signal(shift.shape(), name=f"{name}_{low}_shift")
         nonzero = Signal(name=f"{name}_{low}_nonzero")
         with m.If(en):
-            m.d.sync += [group.eq(0), nonzero.eq(bits.any())]
+            m.d.sync += [group.eq(0), group_shift.eq(0), nonzero.eq(bits.any())]
             for bit in range(len(bits)):
                 with m.If(bits[bit]):
-                    m.d.sync += group.eq(low + bit + 1)
-        groups.append((nonzero, group))
-    for nonzero, group in groups:
+                    m.d.sync += [group.eq(low + bit + 1),
+                                 group_shift.eq(max(0, low + bit - _M))]
+        groups.append((nonzero, group, group_shift))
+    for nonzero, group, group_shift in groups:
         with m.If(nonzero):
-            m.d.comb += length.eq(group)
-    return length
+            m.d.comb += [length.eq(group), shift.eq(group_shift)]
+    return length, shift
 
 
 def hist_bin(m, value, name, *, en=1):
     """:func:`harris_fpga.fixedpoint.hist_bin` of an unsigned value, in the register it
-    returns, four clocks (enabled by ``en``) after ``value``: the bit length (a priority
-    encoder, in two clocks), then the shift it gives (a subtraction), then the shift (a barrel
-    shifter), as any two of them in one clock do not fit 150 MHz.
+    returns, four clocks (enabled by ``en``) after ``value``: the bit length and the shift it
+    gives (a priority encoder, in two clocks), then the shift (a barrel shifter) by multiples
+    of 4 and by the rest, a clock each, as any two of them in one clock do not fit 150 MHz
+    (the whole shift in the last clock stopped a 150 MHz ULX3S build, 7.4 ns, 5 logic levels).
     """
-    length = _length(m, value, f"{name}_length", en)
+    length, shift = _length(m, value, f"{name}_length", en)
     early = Signal(value.shape(), name=f"{name}_early")
     held = Signal(value.shape(), name=f"{name}_value")
     held_length = Signal(length.shape(), name=f"{name}_held_length")
-    shifted = Signal(value.shape(), name=f"{name}_shifted")
-    wide = Signal(name=f"{name}_wide")                        # more bits than the mantissa
-    shift = Signal(range(len(value)), name=f"{name}_shift")  # to the mantissa, when wide
-    exponent = Signal(_CODE, name=f"{name}_exponent")       # the code's top bits, when wide
+    held_shift = Signal(shift.shape(), name=f"{name}_held_shift")
+    low = Signal(_M, name=f"{name}_low")                   # the value, when narrow
+    coarse = Signal(_M + 3, name=f"{name}_coarse")         # shifted by multiples of 4
+    fine = Signal(2, name=f"{name}_fine")                  # and the rest of the shift
+    wide = Signal(name=f"{name}_wide")                     # more bits than the mantissa
+    exponent = Signal(_CODE, name=f"{name}_exponent")      # the code's top bits, when wide
     code = Signal(_CODE, name=name)
     with m.If(en):
         m.d.sync += [early.eq(value), held.eq(early), held_length.eq(length),
-                     shifted.eq(held), wide.eq(held_length > _M),
-                     shift.eq(held_length - 1 - _M), exponent.eq((held_length - _M) << _M),
-                     code.eq(Mux(wide, exponent | (shifted >> shift)[:_M], shifted))]
+                     held_shift.eq(shift),
+                     low.eq(held), coarse.eq(held >> (held_shift[2:] << 2)),
+                     fine.eq(held_shift), wide.eq(held_length > _M),
+                     exponent.eq((held_length - _M) << _M),
+                     code.eq(Mux(wide, exponent | (coarse >> fine)[:_M], low))]
     return code
 
 
