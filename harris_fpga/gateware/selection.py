@@ -293,6 +293,7 @@ class GridSelection(wiring.Component):
         m.d.sync += e_bank.eq(e_bank_next)
         e_col = Signal(range(cols + 1))
         e_x = Signal(COORD)
+        e_y = Signal(COORD)
         e_word = word_signal("e_word")
         e_k = Signal(range(k_max + 1))
         # The emitter's word loads in LATCH and shifts as each entry is taken, on enables
@@ -326,6 +327,10 @@ class GridSelection(wiring.Component):
             # The emitter reads its bank at e_col on every clock; the word comes `lat` clocks
             # after SCAN.
             with m.State("SCAN"):
+                # The bank's first line, a register for the record's sum (picked by `e_bank`
+                # before it, that sum stopped a 150 MHz ULX3S build, 6.9 ns); it holds while
+                # the bank is emitted.
+                m.d.sync += e_y.eq(cur_y)
                 with m.If(e_col == cur_cols):
                     m.d.sync += [e_close.eq(cur_last), e_done.eq(~cur_last)]
                     m.next = "CLOSE_OR_DONE"
@@ -349,7 +354,7 @@ class GridSelection(wiring.Component):
                     m.d.comb += [
                         e_offer.eq(1),
                         e_record.x.eq(e_x + entry_k.lx),
-                        e_record.y.eq(cur_y + entry_k.ly),
+                        e_record.y.eq(e_y + entry_k.ly),
                         e_record.score.eq(entry_k.score),
                         e_record.corner.eq(1),
                     ]
