@@ -35,9 +35,10 @@ DEFAULT_VARIANT = "85F"
 #: clock (an exact 40 clocks per bit), at which the build has been measured to meet timing with
 #: the front-end units all built (32-pixel cells of 8 corners, sub-pixel offsets, budget): it
 #: reaches 130.29 MHz, stopped by the grid selection's output valid into the emitter's word
-#: enable; aimed at 150 MHz, a build of the design a change earlier reached 128.35 MHz
-#: (docs/timing.md). 1080p60 with CEA-861 blanking needs 148.5 MHz; 120 MHz carries 1080p at
-#: 48 frames/s with CEA-861 blanking, and 720p at 60 (74.25 MHz).
+#: enable; aimed at 150 MHz (50 clocks per bit), the design now reaches 148.72 MHz, stopped
+#: by the grid selection's block RAM read into its forwarding (docs/timing.md). 1080p60 with
+#: CEA-861 blanking needs 148.5 MHz; 120 MHz carries 1080p at 48 frames/s with CEA-861
+#: blanking, and 720p at 60 (74.25 MHz).
 DEFAULTS = dict(max_width=1920, gaussian=5, clock_mhz=120.0, baud=3_000_000,
                 cell=32, per_cell=8, subpixel=True, budget_unit=True)
 
