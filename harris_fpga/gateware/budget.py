@@ -25,40 +25,72 @@ class Request(data.Struct):
     threshold: THRESHOLD
 
 
-def _length(m, value, name):
-    """The bit length of ``value`` (0 for 0), as a priority encoder."""
+#: Bits of a value whose bit length the first clock of :func:`hist_bin` works out alone.
+_GROUP = 8
+
+
+def _length(m, value, name, en):
+    """The bit length of ``value`` (0 for 0) and the shift that leaves its top ``_M + 1``
+    bits (0 if it has no more), a clock later: each group of :data:`_GROUP` bits's, then the
+    top non-zero group's. A priority encoder over the whole value in one clock is a chain of
+    multiplexers as long as it is wide (a 150 MHz ULX3S build stopped on the score's, 7.5 ns,
+    6 logic levels); the shift is a constant per bit, so no subtraction follows it.
+    """
     length = Signal(range(len(value) + 1), name=name)
-    for bit in range(len(value)):
-        with m.If(value[bit]):
-            m.d.comb += length.eq(bit + 1)
-    return length
+    shift = Signal(range(len(value)), name=f"{name}_shift")
+    groups = []
+    for low in range(0, len(value), _GROUP):
+        bits = value[low:low + _GROUP]
+        group = Signal(length.shape(), name=f"{name}_{low}")   # its bit length in the value
+        group_shift = Signal(shift.shape(), name=f"{name}_{low}_shift")
+        nonzero = Signal(name=f"{name}_{low}_nonzero")
+        with m.If(en):
+            m.d.sync += [group.eq(0), group_shift.eq(0), nonzero.eq(bits.any())]
+            for bit in range(len(bits)):
+                with m.If(bits[bit]):
+                    m.d.sync += [group.eq(low + bit + 1),
+                                 group_shift.eq(max(0, low + bit - _M))]
+        groups.append((nonzero, group, group_shift))
+    for nonzero, group, group_shift in groups:
+        with m.If(nonzero):
+            m.d.comb += [length.eq(group), shift.eq(group_shift)]
+    return length, shift
 
 
 def hist_bin(m, value, name, *, en=1):
     """:func:`harris_fpga.fixedpoint.hist_bin` of an unsigned value, in the register it
-    returns, three clocks (enabled by ``en``) after ``value``: the bit length (a priority
-    encoder), then the shift it gives (a subtraction), then the shift (a barrel shifter), as
-    any two of them in one clock do not fit 150 MHz.
+    returns, four clocks (enabled by ``en``) after ``value``: the bit length and the shift it
+    gives (a priority encoder, in two clocks), then the shift (a barrel shifter) by multiples
+    of 4 and by the rest, a clock each, as any two of them in one clock do not fit 150 MHz
+    (the whole shift in the last clock stopped a 150 MHz ULX3S build, 7.4 ns, 5 logic levels).
     """
-    length = _length(m, value, f"{name}_length")
+    length, shift = _length(m, value, f"{name}_length", en)
+    early = Signal(value.shape(), name=f"{name}_early")
     held = Signal(value.shape(), name=f"{name}_value")
     held_length = Signal(length.shape(), name=f"{name}_held_length")
-    shifted = Signal(value.shape(), name=f"{name}_shifted")
-    wide = Signal(name=f"{name}_wide")                        # more bits than the mantissa
-    shift = Signal(range(len(value)), name=f"{name}_shift")  # to the mantissa, when wide
-    exponent = Signal(_CODE, name=f"{name}_exponent")       # the code's top bits, when wide
+    held_shift = Signal(shift.shape(), name=f"{name}_held_shift")
+    low = Signal(_M, name=f"{name}_low")                   # the value, when narrow
+    coarse = Signal(_M + 3, name=f"{name}_coarse")         # shifted by multiples of 4
+    fine = Signal(2, name=f"{name}_fine")                  # and the rest of the shift
+    wide = Signal(name=f"{name}_wide")                     # more bits than the mantissa
+    exponent = Signal(_CODE, name=f"{name}_exponent")      # the code's top bits, when wide
     code = Signal(_CODE, name=name)
     with m.If(en):
-        m.d.sync += [held.eq(value), held_length.eq(length),
-                     shifted.eq(held), wide.eq(held_length > _M),
-                     shift.eq(held_length - 1 - _M), exponent.eq((held_length - _M) << _M),
-                     code.eq(Mux(wide, exponent | (shifted >> shift)[:_M], shifted))]
+        m.d.sync += [early.eq(value), held.eq(early), held_length.eq(length),
+                     held_shift.eq(shift),
+                     low.eq(held), coarse.eq(held >> (held_shift[2:] << 2)),
+                     fine.eq(held_shift), wide.eq(held_length > _M),
+                     exponent.eq((held_length - _M) << _M),
+                     code.eq(Mux(wide, exponent | (coarse >> fine)[:_M], low))]
     return code
 
 
 def _hist_floor(code):
-    """:func:`harris_fpga.fixedpoint.hist_floor`: the least value of a bin."""
-    big = ((1 << _M) | code[:_M]) << ((code >> _M) - 1).as_unsigned()
+    """:func:`harris_fpga.fixedpoint.hist_floor`: the least value of a bin. The mantissa goes
+    up by the exponent, then down by one, rather than up by the exponent less one: no
+    subtraction before the shifter.
+    """
+    big = (((1 << _M) | code[:_M]) << (code >> _M)) >> 1
     return Mux(code < (1 << _M), code, big)
 
 
@@ -116,16 +148,16 @@ class CornerBudget(wiring.Component):
                          self.o.payload.eq(self.i.payload)]
         take = self.i.valid & self.i.ready
         counted = take & self.i.payload.corner
-        # A: the score; L, S: its bit length and shift; B: its bin, read; then `lat` clocks
-        # to the count on the port, a clock that registers it (forwarded) and works out + 1,
-        # and the write stage.
-        a_valid, a_score = Signal(), Signal(fx.SCORE.width - 1)
+        # A: its groups' bit lengths; L, S: the score's bit length and shift; B: its bin,
+        # read; then `lat` clocks to the count on the port, a clock that registers it
+        # (forwarded) and works out + 1, and the write stage.
+        a_valid = Signal()
         l_valid = Signal()
         sh_valid = Signal()
         b_valid = Signal()
-        b_code = hist_bin(m, a_score, "score_bin")
-        m.d.sync += [a_valid.eq(counted), a_score.eq(self.i.payload.score),
-                     l_valid.eq(a_valid), sh_valid.eq(l_valid), b_valid.eq(sh_valid)]
+        b_code = hist_bin(m, self.i.payload.score[:fx.SCORE.width - 1], "score_bin")
+        m.d.sync += [a_valid.eq(counted), l_valid.eq(a_valid), sh_valid.eq(l_valid),
+                     b_valid.eq(sh_valid)]
         # c_valid[k], c_code[k]: the bin read k clocks ago; the last is the write stage's.
         c_valid = [b_valid] + [Signal(name=f"c_valid{k}") for k in range(1, lat + 3)]
         c_code = [b_code] + [Signal(_CODE, name=f"c_code{k}") for k in range(1, lat + 3)]
@@ -156,11 +188,22 @@ class CornerBudget(wiring.Component):
         m.d.sync += b_count.eq(forwarded)
         with m.If(counted):
             m.d.sync += count.eq(Mux(count == top, top, count + 1))
+        collecting_next = Signal()
+        m.d.comb += collecting_next.eq(collecting)
+        m.d.sync += collecting.eq(collecting_next)
         with m.If(take & self.i.payload.eof):
-            m.d.sync += [collecting.eq(0), primed.eq(1)]
-        counting = a_valid | l_valid | sh_valid | b_valid
-        for v in c_valid[1:]:
-            counting = counting | v
+            m.d.comb += collecting_next.eq(0)
+            m.d.sync += primed.eq(1)
+        # Whether no corner is being collected or counted, for the request's ready, is a
+        # flip-flop kept from the next values: worked out from the counting pipeline's valid
+        # flags it ran, with the request's handshake, across the device (a 150 MHz ULX3S
+        # build stopped there, from the request's valid to its reset, 8.3 ns).
+        valids = [a_valid, l_valid, sh_valid, *c_valid]
+        counting_next = counted
+        for v in valids[:-1]:
+            counting_next = counting_next | v
+        quiet = Signal(init=1)
+        m.d.sync += quiet.eq(~collecting_next & ~counting_next)
 
         # Scan state.
         target = Signal(fx.BUDGET)
@@ -177,6 +220,8 @@ class CornerBudget(wiring.Component):
         found_bin = Signal(_CODE)
         floor = Signal(THRESHOLD.width + 1)
         result = Signal(THRESHOLD)
+        special = Signal()                        # the answer is not a bin's floor
+        alternative = Signal(THRESHOLD)           # and is this
 
         # Codes for the rule below the histogram, computed while the bins are read.
         code_target = Signal(_CODE)
@@ -189,6 +234,9 @@ class CornerBudget(wiring.Component):
         lowered = Signal(signed(_CODE.width + 2 + fx.BUDGET_STEP))
         chosen = Signal(_CODE)
 
+        # The SCAN state, a flip-flop of its own: it picks the memory's address, and decoded
+        # from the state it ran into the read address (a 150 MHz ULX3S build stopped there,
+        # 7.5 ns).
         scanning = Signal()
         m.d.comb += [
             hist.r_addr.eq(Mux(scanning, j, b_code)),
@@ -203,13 +251,13 @@ class CornerBudget(wiring.Component):
         m.d.comb += self.next.payload.eq(result)
         with m.FSM():
             with m.State("READY"):
-                m.d.comb += self.request.ready.eq(~collecting & ~counting)
+                m.d.comb += self.request.ready.eq(quiet)
                 with m.If(self.request.valid & self.request.ready):
                     m.d.sync += [target.eq(self.request.payload.target),
                                  fallback.eq(self.request.payload.threshold)]
                     with m.If(primed):
                         m.d.sync += [j.eq(fx.HIST_BINS - 1), found.eq(0), total.eq(0),
-                                     q_valid.eq(0), t_valid.eq(0)]
+                                     q_valid.eq(0), t_valid.eq(0), scanning.eq(1)]
                         m.d.sync += [v.eq(0) for v in s_valid]
                         m.next = "SCAN"
                     with m.Else():
@@ -218,7 +266,6 @@ class CornerBudget(wiring.Component):
             with m.State("SCAN"):
                 # Bin j is read; the count of s_bin[-1] is on the port (and is cleared), that
                 # of q_bin in q_count; total holds the sum from the top down to t_bin.
-                m.d.comb += scanning.eq(1)
                 m.d.sync += [
                     s_valid[0].eq(j != 0), s_bin[0].eq(j), j.eq(Mux(j == 0, 0, j - 1)),
                     q_valid.eq(s_valid[-1]), q_bin.eq(s_bin[-1]), q_count.eq(hist.r_data),
@@ -240,6 +287,7 @@ class CornerBudget(wiring.Component):
                 for v in s_valid:
                     idle = idle & ~v
                 with m.If(idle):
+                    m.d.sync += scanning.eq(0)
                     m.next = "LOWER"
             # One carry chain a clock: the deficit, at least one bin, the bins lowered.
             with m.State("LOWER"):
@@ -254,19 +302,25 @@ class CornerBudget(wiring.Component):
             with m.State("CHOOSE"):
                 m.d.sync += chosen.eq(Mux(found, found_bin, Mux(lowered < 1, 1, lowered)))
                 m.next = "FLOOR"
-            # The bin's floor, then less one, a shift and a subtraction in two clocks.
+            # The bin's floor, then less one, a shift and a subtraction in two clocks; whether
+            # the answer is the floor is registered with it, so the subtraction has a
+            # multiplexer of flip-flops after it (decided from `count == 0` in RESULT, a
+            # 150 MHz ULX3S build stopped there, 8.0 ns).
             with m.State("FLOOR"):
-                m.d.sync += floor.eq(_hist_floor(chosen))
+                m.d.sync += [floor.eq(_hist_floor(chosen)),
+                             special.eq((target == 0) | (~found & (count == 0))),
+                             alternative.eq(Mux(target == 0, fallback, 0))]
                 m.next = "RESULT"
             with m.State("RESULT"):
-                with m.If((target == 0) | (~found & (count == 0))):
-                    m.d.sync += result.eq(Mux(target == 0, fallback, 0))
+                with m.If(special):
+                    m.d.sync += result.eq(alternative)
                 with m.Else():
                     m.d.sync += result.eq(floor - 1)
                 m.next = "ANSWER"
             with m.State("ANSWER"):
                 m.d.comb += self.next.valid.eq(1)
                 with m.If(self.next.ready):
-                    m.d.sync += [last_threshold.eq(result), count.eq(0), collecting.eq(1)]
+                    m.d.sync += [last_threshold.eq(result), count.eq(0)]
+                    m.d.comb += collecting_next.eq(1)
                     m.next = "READY"
         return m

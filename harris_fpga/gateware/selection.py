@@ -159,6 +159,9 @@ class GridSelection(wiring.Component):
         # Emitter state, per bank. A bank is claimed as its last pixel is taken, full once it
         # has been written, free again when emitted.
         claimed = Signal(2)
+        claimed_next = Signal(2)
+        m.d.comb += claimed_next.eq(claimed)
+        m.d.sync += claimed.eq(claimed_next)
         full = Signal(2)
         last = Signal(2)
         bank_y = [Signal(COORD, name=f"bank_y{b}") for b in range(2)]
@@ -178,7 +181,12 @@ class GridSelection(wiring.Component):
         advance = Signal(init=1)
         hazard = Signal()
         p = self.i.payload
-        m.d.comb += self.i.ready.eq(advance & ~hazard & ~claimed.bit_select(bank, 1))
+        # Whether the fill's bank is claimed is a flip-flop of its own, kept from both next
+        # values, so that the input's ready is a LUT of three flip-flops: with the bank's bit
+        # picked from `claimed` the skid buffer before the selection stopped a 150 MHz ULX3S
+        # build on its enables, from `advance` through the ready (7.9 ns, 4 logic levels).
+        bank_claimed = Signal()
+        m.d.comb += self.i.ready.eq(advance & ~hazard & ~bank_claimed)
         take = self.i.valid & self.i.ready
 
         # Taking the pixel, and the read of its cell.
@@ -209,7 +217,7 @@ class GridSelection(wiring.Component):
             m.d.sync += bypass.eq(fm.valid & fm.bypass)
         m.d.sync += hazard.eq(take & corner & ~self.all_maxima & p.eol & (col == 0) & ~band_end)
         with m.If(take & band_end & (~self.all_maxima | p.eof)):
-            m.d.sync += claimed.bit_select(bank, 1).eq(1)
+            m.d.comb += claimed_next.bit_select(bank, 1).eq(1)
         with m.If(take):
             m.d.sync += [lx.eq(Mux(lx == cell - 1, 0, lx + 1)), x.eq(x + 1)]
             with m.If(lx == cell - 1):
@@ -221,6 +229,8 @@ class GridSelection(wiring.Component):
                 m.d.sync += [bank.eq(~bank), band_y.eq(band_y + cell), ly.eq(0)]
             with m.If(p.eof):
                 m.d.sync += [y.eq(0), band_y.eq(0)]
+        bank_next = Mux(take & band_end, ~bank, bank)
+        m.d.sync += bank_claimed.eq(claimed_next.bit_select(bank_next, 1))
 
         # The merge: the new corner goes in at the first place it beats, shifting the rest
         # down (entries are sorted, strongest first; empty ones have score 0, below every
@@ -283,6 +293,7 @@ class GridSelection(wiring.Component):
         m.d.sync += e_bank.eq(e_bank_next)
         e_col = Signal(range(cols + 1))
         e_x = Signal(COORD)
+        e_y = Signal(COORD)
         e_word = word_signal("e_word")
         e_k = Signal(range(k_max + 1))
         # The emitter's word loads in LATCH and shifts as each entry is taken, on enables
@@ -292,6 +303,8 @@ class GridSelection(wiring.Component):
         # ULX3S build stopped there, 9.1 ns, and on that comparison of the read, 8.5) or the
         # state decoded (8.3 ns).
         e_latch = Signal()
+        e_close = Signal()
+        e_done = Signal()
         e_sending = Signal()
         e_offer = Signal()
         e_record = Signal(Corner)
@@ -314,7 +327,12 @@ class GridSelection(wiring.Component):
             # The emitter reads its bank at e_col on every clock; the word comes `lat` clocks
             # after SCAN.
             with m.State("SCAN"):
+                # The bank's first line, a register for the record's sum (picked by `e_bank`
+                # before it, that sum stopped a 150 MHz ULX3S build, 6.9 ns); it holds while
+                # the bank is emitted.
+                m.d.sync += e_y.eq(cur_y)
                 with m.If(e_col == cur_cols):
+                    m.d.sync += [e_close.eq(cur_last), e_done.eq(~cur_last)]
                     m.next = "CLOSE_OR_DONE"
                 with m.Else():
                     m.next = "WAIT1" if lat > 1 else "LATCH"
@@ -336,29 +354,32 @@ class GridSelection(wiring.Component):
                     m.d.comb += [
                         e_offer.eq(1),
                         e_record.x.eq(e_x + entry_k.lx),
-                        e_record.y.eq(cur_y + entry_k.ly),
+                        e_record.y.eq(e_y + entry_k.ly),
                         e_record.score.eq(entry_k.score),
                         e_record.corner.eq(1),
                     ]
                     if self._offsets:
                         m.d.comb += [e_record.dx.eq(entry_k.dx), e_record.dy.eq(entry_k.dy)]
             with m.State("CLOSE_OR_DONE"):
-                with m.If(cur_last):
-                    m.d.comb += [
-                        e_offer.eq(1),
-                        e_record.x.eq(Mux(e_bank, last_x[1], last_x[0])),
-                        e_record.y.eq(Mux(e_bank, last_y[1], last_y[0])),
-                        e_record.score.eq(self.threshold),
-                        e_record.eof.eq(1),
-                    ]
-                    with m.If(e_taken):
-                        m.d.comb += [full_next.bit_select(e_bank, 1).eq(0), e_bank_next.eq(~e_bank)]
-                        m.d.sync += claimed.bit_select(e_bank, 1).eq(0)
-                        m.next = "IDLE"
-                with m.Else():
-                    m.d.comb += [full_next.bit_select(e_bank, 1).eq(0), e_bank_next.eq(~e_bank)]
-                    m.d.sync += claimed.bit_select(e_bank, 1).eq(0)
+                with m.If(e_done | e_taken):
                     m.next = "IDLE"
+
+        # CLOSE_OR_DONE, as the flip-flops `e_close` (the frame's closing record to send) and
+        # `e_done` (none), set as the state is entered: the bank's release, into `claimed`,
+        # `full` and the emitter's bank, is then a few gates of flip-flops (decoded from the
+        # state and the bank's `last` it stopped a 150 MHz ULX3S build, 7.4 ns).
+        with m.If(e_close):
+            m.d.comb += [
+                e_offer.eq(1),
+                e_record.x.eq(Mux(e_bank, last_x[1], last_x[0])),
+                e_record.y.eq(Mux(e_bank, last_y[1], last_y[0])),
+                e_record.score.eq(self.threshold),
+                e_record.eof.eq(1),
+            ]
+        with m.If(e_done | (e_close & out_free & ~bypass)):
+            m.d.comb += [full_next.bit_select(e_bank, 1).eq(0), e_bank_next.eq(~e_bank),
+                         claimed_next.bit_select(e_bank, 1).eq(0)]
+            m.d.sync += [e_close.eq(0), e_done.eq(0)]
 
         # The output register next clock, and the fill's register before it.
         advance_next = Signal()
@@ -403,13 +424,22 @@ class GridSelection(wiring.Component):
         m.d.comb += e_taken.eq(out_free & ~bypass & e_offer)
 
         # The emitter's word: loaded from its bank's read, flag included, and shifted as each
-        # entry is taken (one mux per entry, not per index).
-        m.d.comb += e_clear.eq(e_latch)
+        # entry is taken (one mux per entry, not per index). The shift's enable reaches every
+        # flip-flop of the word, so it is one LUT of flip-flops: `e_go` is `e_sending` with no
+        # corner passing straight through, kept from both flags' next values (a 150 MHz
+        # ULX3S build stopped on the enable decoded from `o.valid`, `bypass` and `e_sending`,
+        # 7.7 ns, 3 logic levels).
+        e_go = Signal()
+        e_sending_next = Signal()
+        bypass_next = Mux(advance, fm.valid & fm.bypass, bypass)
+        m.d.comb += [e_clear.eq(e_latch), e_sending_next.eq(e_sending)]
+        m.d.sync += [e_sending.eq(e_sending_next), e_go.eq(e_sending_next & ~bypass_next)]
         with m.If(e_latch):
             read = Mux(e_bank, banks[1].r_data, banks[0].r_data)
-            m.d.sync += [e_word.eq(read[:word.size]), e_k.eq(0), e_sending.eq(read[word.size])]
-        with m.Elif(e_sending & out_free & ~bypass):
-            m.d.sync += [e_word.eq(e_word.as_value() >> entry.size), e_k.eq(e_k + 1),
-                         e_sending.eq((e_k != k_max - 1) & (e_word[1].score != 0)
-                                      if k_max > 1 else 0)]
+            m.d.sync += [e_word.eq(read[:word.size]), e_k.eq(0)]
+            m.d.comb += e_sending_next.eq(read[word.size])
+        with m.Elif(e_go & out_free):
+            m.d.sync += [e_word.eq(e_word.as_value() >> entry.size), e_k.eq(e_k + 1)]
+            m.d.comb += e_sending_next.eq((e_k != k_max - 1) & (e_word[1].score != 0)
+                                          if k_max > 1 else 0)
         return m
