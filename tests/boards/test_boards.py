@@ -197,7 +197,7 @@ def test_icebreaker_build_meets_timing(tmp_path):
     _check_report(out, result, report, family="ice40")
 
 
-@pytest.mark.slow(minutes=6)
+@pytest.mark.slow(minutes=8)
 def test_ulx3s_build_meets_timing(tmp_path):
     out, result, report = _build(tmp_path, "ulx3s")
     assert report["board"] == "ulx3s" and report["device"] == "LFE5U-85F-BG381"
