@@ -65,18 +65,17 @@ def _place(root, command, step, seeds, judge, log):
     sweep that never meets timing still ends with its best bitstream and its own report; each
     placement's log is also kept under its seed.
     """
-    outputs = [os.path.join(root, command[n + 1]) for n, arg in enumerate(command)
-               if arg in PNR_OUTPUTS]
-    logs = [os.path.join(root, command[n + 1]) for n, arg in enumerate(command)
-            if arg == "--log"]
+    files = {arg: os.path.join(root, command[n + 1]) for n, arg in enumerate(command)
+             if arg in PNR_OUTPUTS}
+    outputs = list(files.values())
     attempts = []
     best = None
     for n, seed in enumerate(seeds):
         elapsed = _run(root, [*command, "--seed", str(seed)], step, log)
         # Each placement's log stays, as ``top.seed3.tim``: what stopped each seed.
-        for path in logs:
-            stem, ext = os.path.splitext(path)
-            shutil.copyfile(path, f"{stem}.seed{seed}{ext}")
+        if "--log" in files:
+            stem, ext = os.path.splitext(files["--log"])
+            shutil.copyfile(files["--log"], f"{stem}.seed{seed}{ext}")
         met, fmax = judge()
         attempts.append(dict(seed=seed, fmax_mhz=fmax, met=met, seconds=round(elapsed, 1)))
         if best is None or (fmax or 0) > (attempts[best]["fmax_mhz"] or 0):
