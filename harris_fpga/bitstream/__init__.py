@@ -71,8 +71,9 @@ def _write_json_atomic(path, obj):
 
 def build_board(platform: Platform, top: Elaboratable, *, board: str, out_dir: str,
                 config: HarrisConfig, clock_hz: float, baud: int,
-                synth_opts: Sequence[str] = (), seeds: Sequence[int] = (1,),
-                program: bool = False, log: Callable[[str], None] = _say) -> dict:
+                synth_opts: Sequence[str] = (), pnr_opts: Sequence[str] = (),
+                seeds: Sequence[int] = (1,), program: bool = False,
+                log: Callable[[str], None] = _say) -> dict:
     """Synthesise, place and route ``top``, write ``out_dir/report.json``, maybe program.
 
     Parameters
@@ -93,6 +94,8 @@ def build_board(platform: Platform, top: Elaboratable, *, board: str, out_dir: s
         The UART rate, for the report.
     synth_opts : sequence of str
         Extra ``synth_*`` options (``-dsp`` maps iCE40 multipliers to SB_MAC16).
+    pnr_opts : sequence of str
+        Extra nextpnr options (``--opt-timing``).
     seeds : sequence of int
         nextpnr's placement seeds, tried in turn until one meets timing; the best placement
         is kept.
@@ -120,7 +123,8 @@ def build_board(platform: Platform, top: Elaboratable, *, board: str, out_dir: s
     log(f"{board}: elaborating the design")
     plan = platform.prepare(top, NAME, synth_opts=" ".join(synth_opts),
                             yosys_opts=" ".join(YOSYS_QUIET),
-                            nextpnr_opts=f"--report {NAME}.report.json --timing-allow-fail")
+                            nextpnr_opts=" ".join([f"--report {NAME}.report.json",
+                                                   "--timing-allow-fail", *pnr_opts]))
     report_path = os.path.join(build_dir, f"{NAME}.report.json")
     log_path = os.path.join(build_dir, f"{NAME}.tim")
 
@@ -163,6 +167,7 @@ def build_board(platform: Platform, top: Elaboratable, *, board: str, out_dir: s
         unregistered_dsps=unregistered,
         uart=uart_figures(baud, config.max_width),
         synth_opts=list(synth_opts),
+        pnr_opts=list(pnr_opts),
         bitstream=os.path.abspath(bitstream),
         build_s=round(build_s, 1),
         steps_s=steps_s,
@@ -198,7 +203,7 @@ def detector_config(args: argparse.Namespace) -> HarrisConfig:
 
 
 def board_main(*, board: str, make_top: Callable[[argparse.Namespace], BoardTop],
-               defaults: dict, synth_opts: Sequence[str] = (),
+               defaults: dict, synth_opts: Sequence[str] = (), pnr_opts: Sequence[str] = (),
                variants: Iterable[str] | None = None, default_variant: str | None = None,
                argv: list[str] | None = None) -> int:
     """The command line of a board file.
@@ -215,6 +220,8 @@ def board_main(*, board: str, make_top: Callable[[argparse.Namespace], BoardTop]
         front-end units (``cell``, 0 for none, ``per_cell``, ``subpixel``, ``budget_unit``).
     synth_opts : sequence of str
         Default extra synthesis options.
+    pnr_opts : sequence of str
+        Default extra nextpnr options.
     variants : iterable of str or None
         Variant names; adds ``--variant``.
     default_variant : str or None
@@ -254,6 +261,8 @@ def board_main(*, board: str, make_top: Callable[[argparse.Namespace], BoardTop]
                         help="UART rate (default %(default)s)")
     parser.add_argument("--synth-opts", default=" ".join(synth_opts),
                         help="extra Yosys synth options (default %(default)r)")
+    parser.add_argument("--pnr-opts", default=" ".join(pnr_opts),
+                        help="extra nextpnr options (default %(default)r)")
     parser.add_argument("--seeds", type=_seeds, default=defaults["seeds"],
                         help="nextpnr placement seeds, comma-separated, tried in turn until "
                              "one meets timing (default "
@@ -280,7 +289,8 @@ def board_main(*, board: str, make_top: Callable[[argparse.Namespace], BoardTop]
     try:
         report = build_board(platform, top, board=board, out_dir=args.out, config=config,
                              clock_hz=clock_hz, baud=args.baud,
-                             synth_opts=args.synth_opts.split(), seeds=args.seeds,
+                             synth_opts=args.synth_opts.split(),
+                             pnr_opts=args.pnr_opts.split(), seeds=args.seeds,
                              program=args.program)
     except subprocess.CalledProcessError as e:
         print(f"{parser.prog}: error: the toolchain failed ({e.cmd!r} returned {e.returncode}); "

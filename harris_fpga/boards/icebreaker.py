@@ -11,7 +11,7 @@ The green LED is lit while a frame is in flight, the red one when the last frame
 import argparse
 import sys
 
-from amaranth.hdl import Elaboratable, Instance, Module, Signal
+from amaranth.hdl import Cat, Elaboratable, Instance, Module, Signal
 from amaranth.lib import io
 from amaranth_boards.icebreaker import ICEBreakerPlatform
 
@@ -46,6 +46,10 @@ DETECTOR = dict(dsp_multipliers=DSPS)
 #: Multipliers on the DSPs, and abc9's flip-flop-aware mapping, which packs into fewer logic
 #: cells than without it.
 SYNTH_OPTS = ["-dsp", "-dff"]
+
+#: nextpnr's timing optimisation after placement, which moves cells on the critical paths:
+#: aimed at 48 MHz, seeds 1 and 2 reached 45.99 and 47.65 MHz with it, 43.83 and 44.14 without.
+PNR_OPTS = ["--opt-timing"]
 
 
 class ICEBreakerTop(Elaboratable):
@@ -89,11 +93,17 @@ class ICEBreakerTop(Elaboratable):
         led_r = platform.request("led_r", 0, dir="-")
         m.submodules.led_g = green = io.Buffer("o", led_g)
         m.submodules.led_r = red = io.Buffer("o", led_r)
+        # The output pins are driven from flip-flops of their own, with no enable: the placer
+        # puts them by the pins, and the link's logic stays by the link. Driven straight from
+        # the link's registers, a 48 MHz build's critical path ran from the parser through the
+        # green LED's register enable, beside its pin: 22.8 ns, 17.5 ns of it routing.
+        pins = Signal(3, init=0b001)
+        m.d.sync += pins.eq(Cat(link.tx, link.busy, link.error))
         m.d.comb += [
             link.rx.eq(rx.i),
-            tx.o.eq(link.tx),
-            green.o.eq(link.busy),
-            red.o.eq(link.error),
+            tx.o.eq(pins[0]),
+            green.o.eq(pins[1]),
+            red.o.eq(pins[2]),
         ]
         return m
 
@@ -108,7 +118,7 @@ def make_top(args: argparse.Namespace) -> BoardTop:
 def main(argv: list[str] | None = None) -> int:
     """``python boards/icebreaker.py``: build, report and optionally program; the exit status."""
     return board_main(board="icebreaker", make_top=make_top, defaults=DEFAULTS,
-                      synth_opts=SYNTH_OPTS, argv=argv)
+                      synth_opts=SYNTH_OPTS, pnr_opts=PNR_OPTS, argv=argv)
 
 
 if __name__ == "__main__":

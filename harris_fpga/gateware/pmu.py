@@ -1,6 +1,6 @@
 """Pixel management unit: a sliding window of ``cols`` consecutive items of a line."""
 
-from amaranth.hdl import Cat, Const, Module, Mux, Signal, unsigned
+from amaranth.hdl import Cat, Const, Module, Mux, Shape, Signal, unsigned
 from amaranth.lib import data
 
 from .layouts import check_shape
@@ -119,20 +119,38 @@ class PixelManagementUnit(Stage):
             m.d.comb += incoming.eol.eq(1)
         nxt = regs[1:] + [incoming]
 
+        def crossed(items, j):
+            """Whether an end of line lies between column ``j`` and the centre."""
+            between = items[j:r] if j < r else items[r:j]
+            return Cat(*(e.eol for e in between)).any() if between else Const(0)
+
         # The window is the shift register itself: the output is decoded from it, so that the
         # items are not held twice (an iCE40 spends a whole logic cell on each copied bit).
+        # Columns outside the line are zeroed as the items shift, into registers, so that the
+        # window's consumers add flip-flops, not a mask ahead of their carry chains (a 48 MHz
+        # iCE40 build stopped on the Gaussian's pair sums behind the mask, 21.3 ns, 11.2 ns of
+        # it logic). An item that is not live holds zero (the input's value is zero when it is
+        # not valid), so only a line end between a column and the centre masks it. Left of the
+        # centre an item is masked in place: the line end it crossed stays between it and the
+        # centre as it moves left. Right of the centre it is still to be the centre, so its
+        # masked value is a copy, whose mask is the LUT its flip-flop packs with; the copy
+        # needs no reset, as every step writes it and no window is valid before a step.
+        win = [regs[j].value for j in range(n)]
         with m.If(advance):
             m.d.sync += self.o.valid.eq(step & nxt[r].live)
         with m.If(step):
             m.d.sync += [regs[j].eq(nxt[j]) for j in range(n)]
+            if self._zero_outside:
+                for j in range(r):
+                    m.d.sync += regs[j].value.eq(Mux(crossed(nxt, j), 0, nxt[j].value))
+                for j in range(r + 1, n):
+                    win[j] = Signal(Shape.cast(self._shape), name=f"masked{j}",
+                                    reset_less=True)
+                    m.d.sync += win[j].eq(Mux(crossed(nxt, j), 0, nxt[j].value))
         for j in range(n):
-            between = regs[j:r] if j < r else regs[r:j]
-            crossed = Cat(*(e.eol for e in between)).any() if between else Const(0)
-            ok = regs[j].live & ~crossed
-            value = Mux(ok, regs[j].value, 0) if self._zero_outside else regs[j].value
             m.d.comb += [
-                self.o.payload.value.win[j].eq(value),
-                self.o.payload.value.col_ok[j].eq(ok),
+                self.o.payload.value.win[j].eq(win[j]),
+                self.o.payload.value.col_ok[j].eq(regs[j].live & ~crossed(regs, j)),
             ]
         m.d.comb += [
             self.o.payload.eol.eq(regs[r].eol),

@@ -182,6 +182,9 @@ def _check_report(out, result, report, *, family):
                                                     placements[-1]["fmax_mhz"])
     assert all((build / f"top.seed{p['seed']}.tim").is_file() for p in placements)
     assert f"seed {report['seed']} {report['fmax_mhz']:.2f} MHz (met)" in result.stdout
+    # The board's nextpnr options reached nextpnr's command line.
+    script = (build / "build_top.sh").read_text()
+    assert all(opt in script.split() for opt in report["pnr_opts"])
     # Each step is announced with its time; Yosys's own chatter is not shown as a warning.
     assert list(report["steps_s"]) == ["synthesis", "place and route", "pack"]
     assert all(f"{step} done in" in result.stdout for step in report["steps_s"])
@@ -194,6 +197,7 @@ def test_icebreaker_build_meets_timing(tmp_path):
     assert report["board"] == "icebreaker" and report["device"] == "iCE40UP5K-SG48"
     assert report["timing_met"] is True and report["fmax_mhz"] >= report["clock_mhz"] == 45.0
     assert report["brams"]["available"] == 30 and report["dsps"] == {"used": 8, "available": 8}
+    assert report["pnr_opts"] == ["--opt-timing"]
     _check_report(out, result, report, family="ice40")
 
 
