@@ -96,8 +96,8 @@ class GridSelection(wiring.Component):
     def elaborate(self, platform):
         # Two banks of memory, one word of per_cell entries per cell of a band: the band
         # being filled, and the band before it being emitted. A pixel reads its cell's word
-        # as it arrives; the word comes out of the memory `lat` clocks later (its own output
-        # register, for speed), is registered there with the writes the read missed
+        # as it arrives; the word comes `lat` clocks later (the memory's latency and a register
+        # after it, for speed), is registered there with the writes the read missed
         # forwarded, compared the next clock, merged the clock after and written the next. As
         # corners are never adjacent in a line, only a frame one cell wide can bring two
         # corners of a cell on consecutive pixels (across a line end), and that case waits a
@@ -126,7 +126,18 @@ class GridSelection(wiring.Component):
         for b in range(2):
             m.submodules[f"bank{b}"] = mem = self._line_memory(unsigned(word.size + 1), cols)
             banks.append(mem)
-        lat = banks[0].latency
+        # Each bank's read is registered once more, in the fabric, enabled with the read: the
+        # fill's choice of bank and its forwarding then start from flip-flops (from the block
+        # RAM's output register, across the device, through them into `old`, a 150 MHz ULX3S
+        # build stopped at 7.2 ns, 3 logic levels, 5.5 ns of routing). The fill path and the
+        # emitter follow the latency with it.
+        reads = []
+        for b, mem in enumerate(banks):
+            read = Signal(word.size + 1, name=f"read{b}", reset_less=True)
+            with m.If(mem.en):
+                m.d.sync += read.eq(mem.r_data)
+            reads.append(read)
+        lat = banks[0].latency + 1
         # Stages after the pixel is taken: the read's `lat`, the forwarded word's register,
         # the comparison, the merge; the last one writes.
         write_stage = lat + 3
@@ -257,7 +268,7 @@ class GridSelection(wiring.Component):
                 m.d.sync += same[d].eq(other.valid & other.cand & (other.bank == here.bank)
                                        & (other.col == here.col))
         read_word = word_signal("read_word")
-        m.d.comb += read_word.eq(Mux(f[lat].bank, banks[1].r_data, banks[0].r_data)[:word.size])
+        m.d.comb += read_word.eq(Mux(f[lat].bank, reads[1], reads[0])[:word.size])
         forwarded = read_word
         for d in reversed(range(len(ahead))):
             forwarded = Mux(same[d], words[d], forwarded)
@@ -435,7 +446,7 @@ class GridSelection(wiring.Component):
         m.d.comb += [e_clear.eq(e_latch), e_sending_next.eq(e_sending)]
         m.d.sync += [e_sending.eq(e_sending_next), e_go.eq(e_sending_next & ~bypass_next)]
         with m.If(e_latch):
-            read = Mux(e_bank, banks[1].r_data, banks[0].r_data)
+            read = Mux(e_bank, reads[1], reads[0])
             m.d.sync += [e_word.eq(read[:word.size]), e_k.eq(0)]
             m.d.comb += e_sending_next.eq(read[word.size])
         with m.Elif(e_go & out_free):
