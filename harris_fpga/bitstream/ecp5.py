@@ -173,10 +173,17 @@ class ECP5DistributedFIFO(Elaboratable, FIFOInterface):
             m.d.sync += consume.eq(step(consume))
             with m.If((consume % self.BLOCK == self.BLOCK - 1) | (consume == inner_depth - 1)):
                 m.d.sync += head.eq(head.rotate_left(1))
-        level_next = Signal.like(level)
-        m.d.comb += level_next.eq(level + do_write - do_read)
-        m.d.sync += [level.eq(level_next), not_full.eq(level_next != inner_depth),
-                     not_empty.eq(level_next != 0)]
+        # The flags follow the level's step, not the next level compared: through the sum's
+        # carry chain into the comparisons, the parser's read stopped a 150 MHz build on
+        # `not_full` (7.3 ns, 5 logic levels). The comparisons with the level are of the
+        # flip-flops, beside the read's logic.
+        up = do_write & ~do_read
+        down = do_read & ~do_write
+        m.d.sync += [
+            level.eq(level + Mux(up, 1, Mux(down, -1, 0))),
+            not_full.eq(Mux(up, level != inner_depth - 1, not_full | down)),
+            not_empty.eq(Mux(down, level != 1, not_empty | up)),
+        ]
         with m.If(do_read):
             m.d.sync += self.r_rdy.eq(1)
         with m.Elif(self.r_en):

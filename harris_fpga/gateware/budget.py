@@ -1,6 +1,6 @@
 """Corner budget: each frame's threshold from the scores the previous frame kept."""
 
-from amaranth.hdl import Module, Mux, Signal, signed, unsigned
+from amaranth.hdl import Cat, Module, Mux, Signal, signed, unsigned
 from amaranth.lib import data, stream, wiring
 from amaranth.lib.wiring import In, Out
 
@@ -194,16 +194,17 @@ class CornerBudget(wiring.Component):
         with m.If(take & self.i.payload.eof):
             m.d.comb += collecting_next.eq(0)
             m.d.sync += primed.eq(1)
-        # Whether no corner is being collected or counted, for the request's ready, is a
-        # flip-flop kept from the next values: worked out from the counting pipeline's valid
-        # flags it ran, with the request's handshake, across the device (a 150 MHz ULX3S
-        # build stopped there, from the request's valid to its reset, 8.3 ns).
+        # The request's ready is `collecting` and `quiet`, flip-flops both: `quiet` says no
+        # corner is being counted, kept from the counting pipeline's valid flags a clock ahead
+        # (worked out from them it ran, with the request's handshake, across the device: a
+        # 150 MHz ULX3S build stopped there, from the request's valid to its reset, 8.3 ns).
+        # Kept with the corner being taken and `collecting_next`, it stopped one on the
+        # output's ready through the input's handshake (7.4 ns, 4 logic levels); neither is
+        # needed: a corner taken keeps `collecting` set, the frame's closing record being no
+        # corner.
         valids = [a_valid, l_valid, sh_valid, *c_valid]
-        counting_next = counted
-        for v in valids[:-1]:
-            counting_next = counting_next | v
         quiet = Signal(init=1)
-        m.d.sync += quiet.eq(~collecting_next & ~counting_next)
+        m.d.sync += quiet.eq(~Cat(*valids[:-1]).any())
 
         # Scan state.
         target = Signal(fx.BUDGET)
@@ -221,6 +222,8 @@ class CornerBudget(wiring.Component):
         floor = Signal(THRESHOLD.width + 1)
         result = Signal(THRESHOLD)
         special = Signal()                        # the answer is not a bin's floor
+        no_target = Signal()                      # target == 0, for it
+        no_count = Signal()                       # count == 0
         alternative = Signal(THRESHOLD)           # and is this
 
         # Codes for the rule below the histogram, computed while the bins are read.
@@ -251,7 +254,7 @@ class CornerBudget(wiring.Component):
         m.d.comb += self.next.payload.eq(result)
         with m.FSM():
             with m.State("READY"):
-                m.d.comb += self.request.ready.eq(quiet)
+                m.d.comb += self.request.ready.eq(quiet & ~collecting)
                 with m.If(self.request.valid & self.request.ready):
                     m.d.sync += [target.eq(self.request.payload.target),
                                  fallback.eq(self.request.payload.threshold)]
@@ -291,7 +294,8 @@ class CornerBudget(wiring.Component):
                     m.next = "LOWER"
             # One carry chain a clock: the deficit, at least one bin, the bins lowered.
             with m.State("LOWER"):
-                m.d.sync += deficit.eq((code_target - code_count) << fx.BUDGET_STEP)
+                m.d.sync += [deficit.eq((code_target - code_count) << fx.BUDGET_STEP),
+                             no_target.eq(target == 0), no_count.eq(count == 0)]
                 m.next = "CLAMP"
             with m.State("CLAMP"):
                 m.d.sync += deficit.eq(Mux(deficit < 1, 1, deficit))
@@ -305,11 +309,13 @@ class CornerBudget(wiring.Component):
             # The bin's floor, then less one, a shift and a subtraction in two clocks; whether
             # the answer is the floor is registered with it, so the subtraction has a
             # multiplexer of flip-flops after it (decided from `count == 0` in RESULT, a
-            # 150 MHz ULX3S build stopped there, 8.0 ns).
+            # 150 MHz ULX3S build stopped there, 8.0 ns). The comparisons with 0 are
+            # flip-flops, set in LOWER: made here, they stopped one on `special` (7.0 ns,
+            # 4 logic levels).
             with m.State("FLOOR"):
                 m.d.sync += [floor.eq(_hist_floor(chosen)),
-                             special.eq((target == 0) | (~found & (count == 0))),
-                             alternative.eq(Mux(target == 0, fallback, 0))]
+                             special.eq(no_target | (~found & no_count)),
+                             alternative.eq(Mux(no_target, fallback, 0))]
                 m.next = "RESULT"
             with m.State("RESULT"):
                 with m.If(special):
