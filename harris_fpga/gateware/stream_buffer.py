@@ -137,19 +137,23 @@ class StreamBuffer(Stage):
         at_last = Signal()                       # x == last_x, kept ready for the flush
         line = Signal(range(n))                  # input line, saturating at rows − 1
         flush = Signal(range(r + 1))             # flush lines begun; 0 when not flushing
+        # flush != 0, a flip-flop of its own, which the step and the counters' enables take in
+        # place of `flush`'s bits (decoded from them, from the pipeline's ready to `flush`'s
+        # enable stopped a 150 MHz ULX3S build, 7.3 ns, 4 logic levels).
+        flushing = Signal()
 
         advance = self.o.ready                   # in step with the pipeline (stream.register)
         step = Signal()
         m.d.comb += [
-            self.i.ready.eq(advance & (flush == 0) if self._gated else advance),
-            step.eq(advance & (self.i.valid | (flush != 0))),
+            self.i.ready.eq(advance & ~flushing if self._gated else advance),
+            step.eq(advance & (self.i.valid | flushing)),
         ]
 
         # One pixel (or flush zero) on its way: where it is and what its column will be.
         item = data.StructLayout({
             "live": 1, "out": 1, "x": range(depth), "eol": 1, "eof": 1, "ok": unsigned(n),
             "new": self._shape})
-        real = flush == 0
+        real = ~flushing
         eol = Mux(real, self.i.payload.eol, at_last)
         entry = Signal(item)
         m.d.comb += [
@@ -221,9 +225,9 @@ class StreamBuffer(Stage):
                 with m.If(real):
                     m.d.sync += [last_x.eq(x), at_last.eq(x == 0)]
                     with m.If(self.i.payload.eof):
-                        m.d.sync += flush.eq(1) if r else line.eq(0)
+                        m.d.sync += [flush.eq(1), flushing.eq(1)] if r else line.eq(0)
                 with m.Elif(flush == r):
-                    m.d.sync += [flush.eq(0), line.eq(0)]
+                    m.d.sync += [flush.eq(0), flushing.eq(0), line.eq(0)]
                 with m.Else():
                     m.d.sync += flush.eq(flush + 1)
         return m

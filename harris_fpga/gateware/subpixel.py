@@ -1,6 +1,6 @@
 """Sub-pixel refinement: the offset of the score's peak from each pixel, per axis."""
 
-from amaranth.hdl import Module, Mux, Signal, unsigned
+from amaranth.hdl import Module, Mux, unsigned
 from amaranth.lib import data
 
 from .. import fixedpoint as fx
@@ -36,9 +36,10 @@ class SubPixel(Stage):
     o : Out(stream.Signature(framed({score, is_max, dx: s6, dy: s6, taps})))
     """
 
-    #: Registers: the differences, their bit length, the shifted operands, the divider's
-    #: operands, one per quotient bit and the rounded offsets.
-    LATENCY = Latency(cycles=4 + (_F + 1) + 1)
+    #: Registers: the differences, their groups' top bits, the operands shifted by the top
+    #: group, the shifted operands, the divider's operands, one per quotient bit and the
+    #: rounded offsets.
+    LATENCY = Latency(cycles=5 + (_F + 1) + 1)
 
     def __init__(self, input_layout):
         check_layout(input_layout, {"score": fx.SCORE, "is_max": None,
@@ -83,32 +84,51 @@ class SubPixel(Stage):
             ]
 
         # The shift that leaves the operands NORM significant bits (their bit length less
-        # NORM, or 0), then the shift in a clock of its own: a priority encoder and a barrel
-        # shifter in one clock do not fit 150 MHz. The encoder gives the shift itself, a
-        # constant per bit, so the shifter's amount is a register (with the length
-        # registered, its comparison with NORM and subtraction ran into the shifter: a
-        # 150 MHz ULX3S build stopped there, 8.2 ns).
-        most = fx.DIFF.width - _NORM
+        # NORM, or 0) in three clocks: a priority encoder and a barrel shifter in one clock do
+        # not fit 150 MHz, nor do either over the 23 bits at once (the encoder over them
+        # stopped a 150 MHz ULX3S build, 7.2 ns, 6 logic levels, and the shifter by its
+        # 5-bit amount, 7.1 ns, 6 levels). Bit b of the group of 8 that holds the top bit
+        # gives the shift b + 1 − NORM: first each group's top bit and whether it has one,
+        # then the shift by the top group's first bit, which picks the operands' copies
+        # shifted by a constant, and its top bit's place in it; the last shift is by that
+        # place, 0 to 7.
+        groups = range(_NORM, fx.DIFF.width, 8)
+        near = _NORM + 7                         # bits of an operand shifted by its group
         prev = s
         s, v = self._stage(m, prev, {"u": _axis(fx.DIFF), "v": _axis(fx.DIFF),
-                                     "shift": _axis(range(most + 1)), "ok": ok}, "lead")
+                                     "found": _axis(unsigned(len(groups))),
+                                     "top": _axis(data.ArrayLayout(range(8), len(groups))),
+                                     "ok": ok}, "groups")
         pv = prev.payload.value
         for a in axes:
             either = pv.u[a] | pv.v[a]
-            shift = Signal(range(most + 1), name=f"shift_{a}")
-            for bit in range(_NORM, fx.DIFF.width):
-                with m.If(either[bit]):
-                    m.d.comb += shift.eq(bit + 1 - _NORM)
-            m.d.comb += [v.u[a].eq(pv.u[a]), v.v[a].eq(pv.v[a]), v.ok[a].eq(pv.ok[a]),
-                         v.shift[a].eq(shift)]
+            for g, low in enumerate(groups):
+                bits = either[low:low + 8]
+                m.d.comb += v.found[a][g].eq(bits.any())
+                for bit in range(len(bits)):
+                    with m.If(bits[bit]):
+                        m.d.comb += v.top[a][g].eq(bit)
+            m.d.comb += [v.u[a].eq(pv.u[a]), v.v[a].eq(pv.v[a]), v.ok[a].eq(pv.ok[a])]
+
+        prev = s
+        s, v = self._stage(m, prev, {"u": _axis(unsigned(near)), "v": _axis(unsigned(near)),
+                                     "rest": _axis(range(8)), "ok": ok}, "lead")
+        pv = prev.payload.value
+        for a in axes:
+            m.d.comb += [v.u[a].eq(pv.u[a]), v.v[a].eq(pv.v[a]), v.ok[a].eq(pv.ok[a])]
+            for g, low in enumerate(groups):
+                with m.If(pv.found[a][g]):
+                    m.d.comb += [v.u[a].eq(pv.u[a] >> (low + 1 - _NORM)),
+                                 v.v[a].eq(pv.v[a] >> (low + 1 - _NORM)),
+                                 v.rest[a].eq(pv.top[a][g])]
 
         prev = s
         s, v = self._stage(m, prev, {"u": _axis(unsigned(_NORM)), "v": _axis(unsigned(_NORM)),
                                      "ok": ok}, "shift")
         pv = prev.payload.value
         for a in axes:
-            m.d.comb += [v.u[a].eq((pv.u[a] >> pv.shift[a])[:_NORM]),
-                         v.v[a].eq((pv.v[a] >> pv.shift[a])[:_NORM]), v.ok[a].eq(pv.ok[a])]
+            m.d.comb += [v.u[a].eq((pv.u[a] >> pv.rest[a])[:_NORM]),
+                         v.v[a].eq((pv.v[a] >> pv.rest[a])[:_NORM]), v.ok[a].eq(pv.ok[a])]
 
         num = unsigned(_NORM + _F)
         prev = s
