@@ -34,9 +34,9 @@ DEFAULT_VARIANT = "85F"
 #: Defaults: 1080p lines, the 5×5 window, 3 Mbaud (the FT231X's top rate) and a 120 MHz core
 #: clock (an exact 40 clocks per bit), at which the build meets timing with the front-end
 #: units all built (32-pixel cells of 8 corners, sub-pixel offsets, budget) and its first
-#: placement seed: it reaches 143.80 MHz. Aimed at 150 MHz (50 clocks per bit), the build
-#: reaches 135.63 to 139.26 MHz with seeds 1 to 3 (148.72 placed without a seed), stopped
-#: by the grid selection's block RAM read into its forwarding (docs/timing.md).
+#: placement seed: it reaches 150.53 MHz. Aimed at 150 MHz (50 clocks per bit), the build
+#: meets timing with its second seed at 156.37 MHz (147.34 with the first, stopped by the
+#: receive buffer's read; docs/timing.md).
 #: 1080p60 with CEA-861 blanking needs 148.5 MHz; 120 MHz carries 1080p at 48 frames/s with
 #: CEA-861 blanking, and 720p at 60 (74.25 MHz).
 DEFAULTS = dict(max_width=1920, gaussian=5, clock_mhz=120.0, baud=3_000_000, seeds=(1, 2),
