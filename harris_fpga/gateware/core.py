@@ -51,6 +51,10 @@ class HarrisDetector(wiring.Component):
     line_memory : callable
         Makes the lines of the line buffers: :class:`~.line_memory.LineMemory` (the default)
         or a board's own with its ports and a ``latency``.
+    registered_mask : bool
+        Whether the windows' zeroing outside the line is registered with their items (the
+        default) or logic after them (see :class:`~.pmu.PixelManagementUnit`); the corners
+        are the same.
 
     Attributes
     ----------
@@ -69,7 +73,7 @@ class HarrisDetector(wiring.Component):
     """
 
     def __init__(self, config=HarrisConfig(), *, taps=False, dsp_multipliers=None,
-                 multiplier=PipelinedMultiplier, line_memory=LineMemory):
+                 multiplier=PipelinedMultiplier, line_memory=LineMemory, registered_mask=True):
         if not isinstance(config, HarrisConfig):
             raise TypeError(f"Configuration must be a HarrisConfig, not {config!r}")
         if not isinstance(taps, bool):
@@ -89,6 +93,9 @@ class HarrisDetector(wiring.Component):
         if not callable(multiplier) or not callable(line_memory):
             raise TypeError(f"Multiplier and line memory must be classes or factories, not "
                             f"{multiplier!r} and {line_memory!r}")
+        if not isinstance(registered_mask, bool):
+            raise TypeError(f"Registered mask must be a bool, not {registered_mask!r}")
+        self._registered_mask = registered_mask
         self._lut_squares = 0 if dsp_multipliers is None else max(0, total - dsp_multipliers)
         self._multiplier = multiplier
         self._line_memory = line_memory
@@ -149,12 +156,14 @@ class HarrisDetector(wiring.Component):
         # line buffers' inputs need not wait for their flushes.
         units["stream_buffer"] = StreamBuffer(fx.GRAY, rows=rows + 2, max_width=cfg.max_width,
                                               line_memory=self._line_memory, gated=False)
-        units["pmu"] = PixelManagementUnit(column_layout(fx.GRAY, rows + 2), cols=3)
+        units["pmu"] = PixelManagementUnit(column_layout(fx.GRAY, rows + 2), cols=3,
+                                           registered_mask=self._registered_mask)
         units["xy_gradient"] = grad = XYGradient(rows=rows, taps=taps)
         units["square"] = sq = Square(grad.output_layout, rows=rows,
                                       lut_squares=self._lut_squares, taps=taps,
                                       multiplier=self._multiplier)
-        units["gaussian"] = gauss = Gaussian(sq.output_layout, size=cfg.gaussian, taps=taps)
+        units["gaussian"] = gauss = Gaussian(sq.output_layout, size=cfg.gaussian, taps=taps,
+                                             registered_mask=self._registered_mask)
         units["harris"] = harris = HarrisExtractor(gauss.output_layout, config=cfg, taps=taps,
                                                    multiplier=self._multiplier)
         units["nms"] = last = NonMaxSuppression(harris.output_layout, max_width=cfg.max_width,

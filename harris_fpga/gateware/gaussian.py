@@ -39,7 +39,7 @@ class Gaussian(Stage):
         ``{gxx, gyy: u15, gxy: s16, taps: {gray, ix, iy, ixx, iyy, ixy}}``.
     """
 
-    def __init__(self, input_layout, *, size, taps=False):
+    def __init__(self, input_layout, *, size, taps=False, registered_mask=True):
         if not isinstance(size, int):
             raise TypeError(f"Gaussian size must be an integer, not {size!r}")
         if size not in (3, 5):
@@ -49,7 +49,10 @@ class Gaussian(Stage):
         check_layout(input_layout, {
             "ixx": data.ArrayLayout(fx.SQUARE, size), "iyy": data.ArrayLayout(fx.SQUARE, size),
             "ixy": data.ArrayLayout(fx.CROSS, size), "taps": taps_layout("ixx", taps)})
+        if not isinstance(registered_mask, bool):
+            raise TypeError(f"Registered mask must be a bool, not {registered_mask!r}")
         self._size = size
+        self._registered_mask = registered_mask
         weight = sum(fx.binomial(size))
         tap_fields = taps_layout("gxx", taps)
         self._taps_layout = tap_fields
@@ -104,13 +107,14 @@ class Gaussian(Stage):
             (column_taps, self._taps_layout), name="vertical", into=(vsum, vertical))
 
         # Horizontal pass over a window of vertical sums.
-        m.submodules.pmu = pmu = PixelManagementUnit(self._vsum_layout, cols=self._size)
+        m.submodules.pmu = pmu = PixelManagementUnit(self._vsum_layout, cols=self._size,
+                                                     registered_mask=self._registered_mask)
         wiring.connect(m, vsum, pmu.i)
-        # The window, zeroed outside the line, is registered before it is summed (its mask is
-        # logic on the unit's shift register, docs/timing.md, rule 1) as the sums of its
-        # neighbouring pairs: a binomial kernel is the one a size smaller applied to those,
-        # [1 2 1] to (a, b, c) being [1 1] to (a + b, b + c). Each pair is one carry chain
-        # behind the mask, and [1 2 1] is then two terms, not three.
+        # The window, zeroed outside the line (in the unit's registers, or with
+        # `registered_mask` clear by logic after them), is registered before it is summed as
+        # the sums of its neighbouring pairs: a binomial kernel is the one a size smaller
+        # applied to those, [1 2 1] to (a, b, c) being [1 1] to (a + b, b + c). Each pair is
+        # one carry chain, and [1 2 1] is then two terms, not three.
         pair_layout = data.StructLayout(
             {name: _range(name, 2 * self._vbound) for name in _PRODUCTS})
         w, window = stage(m, pmu.o, data.StructLayout({

@@ -30,6 +30,13 @@ class PixelManagementUnit(Stage):
     zero_outside : bool
         Whether columns outside the line read as zero (a consumer that only looks at
         ``col_ok`` saves the logic).
+    registered_mask : bool
+        Whether those columns are zeroed into registers as the items shift, so that the
+        window's consumers read flip-flops (the iCE40, where Yosys folds the zeroing into
+        the flip-flops' reset), or by logic after the shift register (the ECP5, whose
+        flip-flops take a synchronous reset only over their enable: Yosys gates the zeroing
+        with the step, and a 150 MHz ULX3S build stopped on the pipeline's ready into that
+        reset, 7.26 ns). The window is the same either way.
 
     Attributes
     ----------
@@ -39,7 +46,7 @@ class PixelManagementUnit(Stage):
         ``col_ok`` clear (and read as zero, with ``zero_outside``).
     """
 
-    def __init__(self, shape, *, cols, zero_outside=True):
+    def __init__(self, shape, *, cols, zero_outside=True, registered_mask=True):
         check_shape(shape)
         if not isinstance(cols, int):
             raise TypeError(f"Column count must be an integer, not {cols!r}")
@@ -47,9 +54,12 @@ class PixelManagementUnit(Stage):
             raise ValueError(f"Column count must be an odd integer of at least 3, not {cols!r}")
         if not isinstance(zero_outside, bool):
             raise TypeError(f"Zeroing outside the line must be a bool, not {zero_outside!r}")
+        if not isinstance(registered_mask, bool):
+            raise TypeError(f"Registered mask must be a bool, not {registered_mask!r}")
         self._shape = shape
         self._cols = cols
         self._zero_outside = zero_outside
+        self._registered_mask = registered_mask
         super().__init__(shape, window_layout(shape, cols))
 
     @property
@@ -66,6 +76,11 @@ class PixelManagementUnit(Stage):
     def zero_outside(self):
         """Whether columns outside the line read as zero."""
         return self._zero_outside
+
+    @property
+    def registered_mask(self):
+        """Whether the zeroing is registered with the items."""
+        return self._registered_mask
 
     @staticmethod
     def window_latency(cols):
@@ -135,12 +150,13 @@ class PixelManagementUnit(Stage):
         # centre as it moves left. Right of the centre it is still to be the centre, so its
         # masked value is a copy, whose mask is the LUT its flip-flop packs with; the copy
         # needs no reset, as every step writes it and no window is valid before a step.
+        # Without `registered_mask` the mask is a LUT after the shift register instead.
         win = [regs[j].value for j in range(n)]
         with m.If(advance):
             m.d.sync += self.o.valid.eq(step & nxt[r].live)
         with m.If(step):
             m.d.sync += [regs[j].eq(nxt[j]) for j in range(n)]
-            if self._zero_outside:
+            if self._zero_outside and self._registered_mask:
                 for j in range(r):
                     m.d.sync += regs[j].value.eq(Mux(crossed(nxt, j), 0, nxt[j].value))
                 for j in range(r + 1, n):
@@ -148,9 +164,12 @@ class PixelManagementUnit(Stage):
                                     reset_less=True)
                     m.d.sync += win[j].eq(Mux(crossed(nxt, j), 0, nxt[j].value))
         for j in range(n):
+            ok = regs[j].live & ~crossed(regs, j)
+            if self._zero_outside and not self._registered_mask:
+                win[j] = Mux(ok, win[j], 0)
             m.d.comb += [
                 self.o.payload.value.win[j].eq(win[j]),
-                self.o.payload.value.col_ok[j].eq(regs[j].live & ~crossed(regs, j)),
+                self.o.payload.value.col_ok[j].eq(ok),
             ]
         m.d.comb += [
             self.o.payload.eol.eq(regs[r].eol),

@@ -56,8 +56,9 @@ class SerialDetector(wiring.Component):
         with zeros, finished and reported with :data:`~harris_fpga.wire.STATUS_TIMEOUT`.
     dsp_multipliers : int or None
         Passed to the detector: how many of its multipliers may land on DSP blocks.
-    multiplier, line_memory
-        Passed to the detector: the board's own multiplier and line memory, if any.
+    multiplier, line_memory, registered_mask
+        Passed to the detector: the board's own multiplier and line memory, if any, and where
+        its windows' zeroing goes.
     rx_buffer : type
         The receive buffer's FIFO class: :class:`~amaranth.lib.fifo.SyncFIFOBuffered` (block
         RAM, the default) or one of its interface whose storage is no block RAM (distributed
@@ -80,7 +81,7 @@ class SerialDetector(wiring.Component):
 
     def __init__(self, *, config, clk_freq, baud, rx_depth=256, idle_timeout=0.1,
                  dsp_multipliers=None, multiplier=PipelinedMultiplier, line_memory=LineMemory,
-                 rx_buffer=SyncFIFOBuffered):
+                 rx_buffer=SyncFIFOBuffered, registered_mask=True):
         if not isinstance(config, HarrisConfig):
             raise TypeError(f"Configuration must be a HarrisConfig, not {config!r}")
         if not isinstance(rx_depth, int):
@@ -95,7 +96,8 @@ class SerialDetector(wiring.Component):
                              f"not {idle_timeout!r}")
         self._config = config
         self._detector = HarrisDetector(config, dsp_multipliers=dsp_multipliers,
-                                        multiplier=multiplier, line_memory=line_memory)
+                                        multiplier=multiplier, line_memory=line_memory,
+                                        registered_mask=registered_mask)
         self._rx_buffer = rx_buffer
         self._rx = UARTReceiver(clk_freq=clk_freq, baud=baud)
         self._tx = UARTTransmitter(clk_freq=clk_freq, baud=baud)

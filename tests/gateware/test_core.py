@@ -116,6 +116,20 @@ def test_squares_from_logic_are_bit_exact(config, budget):
     assert_bit_exact(result, gray, config)
 
 
+@pytest.mark.parametrize("config", CONFIGS, ids=["g5", "g3"])
+def test_window_mask_after_the_registers_is_bit_exact(config):
+    # The ULX3S build zeroes the windows outside the line after their registers.
+    gray = crop("camera", 12, 20)
+    result = run_pysim_frames([(gray, config)], config, stall=0.2, seed=3,
+                              registered_mask=False)[0]
+    assert_bit_exact(result, gray, config)
+
+
+def test_init_wrong_registered_mask():
+    with pytest.raises(TypeError, match="Registered mask must be a bool, not 'no'"):
+        HarrisDetector(CONFIGS[1], registered_mask="no")
+
+
 def test_init_wrong_config():
     with pytest.raises(TypeError, match="Configuration must be a HarrisConfig"):
         HarrisDetector({"max_width": 64})

@@ -35,12 +35,13 @@ def product_images():
     yield "intermediate", {"ixx": ix * ix, "iyy": iy * iy, "ixy": ix * iy}
 
 
+@pytest.mark.parametrize("registered_mask", [True, False], ids=["registered", "after"])
 @pytest.mark.parametrize("size", [3, 5])
 @pytest.mark.parametrize("name,products", list(product_images()))
-def test_against_model(size, name, products):
+def test_against_model(size, name, products, registered_mask):
     layout = Square(XYGradient(rows=size, taps=True).output_layout, rows=size,
                     taps=True).output_layout
-    dut = Gaussian(layout, size=size, taps=True)
+    dut = Gaussian(layout, size=size, taps=True, registered_mask=registered_mask)
     payloads = column_payloads(products, size)
     out = run_unit(dut, payloads, len(payloads), stall=0.25)
     h, w = products["ixx"].shape
@@ -73,6 +74,11 @@ def test_init_wrong_input_layout():
         Gaussian(unsigned(8), size=3)
     with pytest.raises(ValueError, match="Input layout field 'ixx' must be"):
         Gaussian(_square_layout(5), size=3)
+
+
+def test_init_wrong_registered_mask():
+    with pytest.raises(TypeError, match="Registered mask must be a bool, not None"):
+        Gaussian(_square_layout(3), size=3, registered_mask=None)
 
 
 def test_init_wrong_taps():

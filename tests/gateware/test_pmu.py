@@ -15,8 +15,14 @@ def expected_windows(img, cols):
             for y in range(h) for x in range(w)]
 
 
-def run_and_check(frames, cols, stall=0.0, seed=0):
-    dut = PixelManagementUnit(unsigned(8), cols=cols)
+@pytest.fixture(params=[True, False], ids=["registered_mask", "mask_after"])
+def registered_mask(request):
+    """Both places of the zeroing give the same windows."""
+    return request.param
+
+
+def run_and_check(frames, cols, registered_mask, stall=0.0, seed=0):
+    dut = PixelManagementUnit(unsigned(8), cols=cols, registered_mask=registered_mask)
     payloads = [p for f in frames for p in frame_payloads(f.tolist())]
     out = run_unit(dut, payloads, len(payloads), stall=stall, seed=seed)
     want = [wv for f in frames for wv in expected_windows(f, cols)]
@@ -28,29 +34,30 @@ def run_and_check(frames, cols, stall=0.0, seed=0):
 
 
 @pytest.mark.parametrize("cols", [3, 5])
-def test_random_frame(cols):
-    run_and_check([np.random.default_rng(cols).integers(0, 256, (4, 9))], cols)
+def test_random_frame(cols, registered_mask):
+    run_and_check([np.random.default_rng(cols).integers(0, 256, (4, 9))], cols, registered_mask)
 
 
 @pytest.mark.parametrize("shape", [(1, 1), (3, 1), (1, 2), (2, 3)])
-def test_lines_narrower_than_the_window(shape):
-    run_and_check([np.arange(1, 1 + shape[0] * shape[1]).reshape(shape)], 5)
+def test_lines_narrower_than_the_window(shape, registered_mask):
+    run_and_check([np.arange(1, 1 + shape[0] * shape[1]).reshape(shape)], 5, registered_mask)
 
 
-def test_frames_back_to_back_with_stalls():
+def test_frames_back_to_back_with_stalls(registered_mask):
     rng = np.random.default_rng(1)
     run_and_check([rng.integers(0, 256, (3, 6)), rng.integers(0, 256, (4, 2))], 5,
-                  stall=0.5, seed=9)
+                  registered_mask, stall=0.5, seed=9)
 
 
 @pytest.mark.parametrize("stall", [0.0, 0.5])
 @pytest.mark.parametrize("cols", [3, 5])
-def test_next_frame_brings_out_the_last_windows(cols, stall):
+def test_next_frame_brings_out_the_last_windows(cols, stall, registered_mask):
     # Frames that follow at once take the flush's place, 1-pixel frames included: several ends
     # of frame can be right of the centre at a time.
     rng = np.random.default_rng(cols)
     shapes = [(1, 1), (1, 1), (2, 3), (1, 1), (1, 2), (3, 1)]
-    run_and_check([rng.integers(0, 256, s) for s in shapes], cols, stall=stall, seed=cols)
+    run_and_check([rng.integers(0, 256, s) for s in shapes], cols, registered_mask, stall=stall,
+                  seed=cols)
 
 
 def test_init_wrong_shape():
@@ -73,6 +80,12 @@ def test_init_wrong_zero_outside():
         PixelManagementUnit(unsigned(8), cols=3, zero_outside=0)
 
 
+def test_init_wrong_registered_mask():
+    with pytest.raises(TypeError, match="Registered mask must be a bool, not 1"):
+        PixelManagementUnit(unsigned(8), cols=3, registered_mask=1)
+
+
 def test_properties():
-    dut = PixelManagementUnit(unsigned(4), cols=5, zero_outside=False)
-    assert (dut.shape, dut.cols, dut.zero_outside) == (unsigned(4), 5, False)
+    dut = PixelManagementUnit(unsigned(4), cols=5, zero_outside=False, registered_mask=False)
+    assert (dut.shape, dut.cols, dut.zero_outside, dut.registered_mask) == (
+        unsigned(4), 5, False, False)
