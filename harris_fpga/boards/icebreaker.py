@@ -23,9 +23,9 @@ from ..serial.top import SerialDetector
 #: Defaults: 1024-pixel lines, the 3×3 window, 3 Mbaud (the FT2232H runs it reliably) and a
 #: 45 MHz core clock (an exact 15 clocks per bit), the highest clock with a whole number of
 #: clocks per bit below 48 MHz, at which the build meets timing with the first of its
-#: placement seeds: 46.80 MHz. Aimed at 48 MHz (12 MHz × 4), the build's seeds 1 to 4 reach
-#: 44.24 to 47.67 MHz (nextpnr alone on its netlist, seeds 5 to 7, 43.86 to 46.78), each
-#: stopped by a path of 3 to 5 logic levels with 14 to 17 ns of routing (docs/timing.md).
+#: placement seeds: 45.33 MHz. Aimed at 48 MHz (12 MHz × 4), seeds 1 to 4 reach 43.73, 43.35,
+#: 47.21 and 42.29 MHz, each stopped by a path of 3 to 5 logic levels with 14 to 17 ns of
+#: routing (docs/timing.md).
 #: 45 MHz carries 800×600 at 60 frames/s with VESA blanking (a
 #: 40 MHz pixel clock) and 640×480 at 60 (25.175 MHz).
 #: 1024 rather than 640: the line buffers then fill their block RAMs exactly, so no read-data

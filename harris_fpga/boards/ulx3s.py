@@ -31,15 +31,12 @@ VARIANTS = {
 }
 DEFAULT_VARIANT = "85F"
 
-#: Defaults: 1080p lines, the 5×5 window, 3 Mbaud (the FT231X's top rate) and a 120 MHz core
-#: clock (an exact 40 clocks per bit), at which the build meets timing with the front-end
-#: units all built (32-pixel cells of 8 corners, sub-pixel offsets, budget) and its first
-#: placement seed: it reaches 145.43 MHz. Aimed at 150 MHz (50 clocks per bit), the build
-#: reaches 137.82, 148.19 and 143.86 MHz with seeds 1 to 3, the fastest stopped by the grid
-#: selection's output valid into its emitter (docs/timing.md).
-#: 1080p60 with CEA-861 blanking needs 148.5 MHz; 120 MHz carries 1080p at 48 frames/s with
-#: CEA-861 blanking, and 720p at 60 (74.25 MHz).
-DEFAULTS = dict(max_width=1920, gaussian=5, clock_mhz=120.0, baud=3_000_000, seeds=(1, 2),
+#: Defaults: 1080p lines, the 5×5 window, 3 Mbaud (the FT231X's top rate) and a 150 MHz core
+#: clock (an exact 50 clocks per bit), the first above 1080p60's 148.5 MHz with CEA-861
+#: blanking that is a whole number of clocks per bit. With the front-end units all built
+#: (32-pixel cells of 8 corners, sub-pixel offsets, budget) the build meets timing with
+#: placement seed 2, at 156.37 MHz; seed 1 reaches 147.34 (docs/timing.md).
+DEFAULTS = dict(max_width=1920, gaussian=5, clock_mhz=150.0, baud=3_000_000, seeds=(2, 1),
                 cell=32, per_cell=8, subpixel=True, budget_unit=True)
 
 #: How this board builds the detector: Yosys maps neither a multiplier's registers nor a block

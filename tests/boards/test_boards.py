@@ -47,7 +47,7 @@ def test_ulx3s_smoke(variant):
     lpf = plan.files["top.lpf"]
     assert 'LOCATE COMP "uart_0__rx__io" SITE "M1"' in lpf
     assert 'FREQUENCY PORT "clk25_0__io" 25000000.0 HZ' in lpf
-    assert (config.max_width, config.gaussian, clock_hz) == (1920, 5, 120e6)
+    assert (config.max_width, config.gaussian, clock_hz) == (1920, 5, 150e6)
     # The multipliers and line memories are the board's own, with their registers on.
     il = plan.files["top.il"]
     assert il.count("cell \\MULT18X18D") == 18 and "REG_OUTPUT_CLK" in il
@@ -205,7 +205,7 @@ def test_icebreaker_build_meets_timing(tmp_path):
 def test_ulx3s_build_meets_timing(tmp_path):
     out, result, report = _build(tmp_path, "ulx3s")
     assert report["board"] == "ulx3s" and report["device"] == "LFE5U-85F-BG381"
-    assert report["timing_met"] is True and report["fmax_mhz"] >= report["clock_mhz"] == 120.0
+    assert report["timing_met"] is True and report["fmax_mhz"] >= report["clock_mhz"] == 150.0
     assert report["dsps"]["used"] == 18
     _check_report(out, result, report, family="ecp5")
 
