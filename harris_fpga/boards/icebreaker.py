@@ -25,8 +25,7 @@ from ..serial.top import SerialDetector
 #: clocks per bit below 48 MHz, at which the build meets timing with the first of its
 #: placement seeds: 45.33 MHz. Aimed at 48 MHz (12 MHz × 4), seeds 1 to 4 reach 43.73, 43.35,
 #: 47.21 and 42.29 MHz, each stopped by a path of 3 to 5 logic levels with 14 to 17 ns of
-#: routing (docs/timing.md).
-#: 45 MHz carries 800×600 at 60 frames/s with VESA blanking (a
+#: routing (docs/timing.md). 45 MHz carries 800×600 at 60 frames/s with VESA blanking (a
 #: 40 MHz pixel clock) and 640×480 at 60 (25.175 MHz).
 #: 1024 rather than 640: the line buffers then fill their block RAMs exactly, so no read-data
 #: multiplexers join part-used RAMs, which costs fewer logic cells; 1280 needs more block RAM
@@ -48,8 +47,8 @@ DETECTOR = dict(dsp_multipliers=DSPS)
 #: cells than without it.
 SYNTH_OPTS = ["-dsp", "-dff"]
 
-#: nextpnr's timing optimisation after placement, which moves cells on the critical paths:
-#: aimed at 48 MHz, seeds 1 and 2 reached 45.99 and 47.65 MHz with it, 43.83 and 44.14 without.
+#: nextpnr's timing optimisation after placement, which moves cells on the critical paths
+#: (docs/timing.md gives the placements of a 48 MHz netlist with and without it).
 PNR_OPTS = ["--opt-timing"]
 
 
