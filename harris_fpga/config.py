@@ -42,8 +42,9 @@ class HarrisConfig:
         How many corners each cell keeps (elaboration time, 1 to 16): its strongest, ties to the
         first in raster order.
     subpixel : bool
-        Whether corners carry sub-pixel offsets (elaboration time): a separable quadratic fit
-        on the 3×3 scores around each corner (:func:`harris_fpga.model.subpixel_offsets`).
+        Whether corners carry sub-pixel offsets (elaboration time): the tapered centroid of
+        the positive scores in the 7×7 window around each corner
+        (:func:`harris_fpga.model.subpixel_offsets`).
     budget_unit : bool
         Whether the corner budget is built (elaboration time); without it ``budget`` must be 0.
     threshold : int

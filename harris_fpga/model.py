@@ -82,33 +82,44 @@ def _bit_length(v):
     return n
 
 
-def _axis_offset(a, b, c, inside):
-    """One axis of the sub-pixel fit, in the integer steps of :mod:`harris_fpga.widths`."""
-    u, v = b - a, b - c
-    shift = np.maximum(0, _bit_length(u | v) - fx.SUBPIXEL_NORM)
-    u, v = u >> shift, v >> shift
-    q2 = (np.abs(u - v) << fx.SUBPIXEL_BITS) // np.maximum(u + v, 1)
-    return np.where(inside, np.sign(u - v) * ((q2 + 1) >> 1), 0)
+def _taper_sums(w, xs, ys):
+    """The centroid's window sums at (xs, ys): total t and first moments mx, my, exact."""
+    r = fx.SUBPIXEL_RADIUS
+    p = np.pad(w, r)
+    t = np.zeros(len(xs), np.int64)
+    mx, my = np.zeros_like(t), np.zeros_like(t)
+    for dy, ay in enumerate(fx.TAPER):
+        for dx, ax in enumerate(fx.TAPER):
+            v = ax * ay * p[ys + dy, xs + dx]
+            t += v
+            mx += (dx - r) * v
+            my += (dy - r) * v
+    return t, mx, my
 
 
 def subpixel_offsets(score, xs, ys):
-    """Sub-pixel offsets of the local maxima at (xs, ys), in 1/2**SUBPIXEL_BITS px.
+    """Sub-pixel offsets of the pixels at (xs, ys), in 1/2**SUBPIXEL_BITS px.
 
-    Per axis, the vertex of the parabola through the scores a, b, c of the corner and its two
-    neighbours: ``(a − c) / (2·(a − 2b + c))``, written ``(u − v) / (2·(u + v))`` with
-    ``u = b − a``, ``v = b − c``. Both are ≥ 0 at a local maximum and ``u > 0`` (a corner beats
-    the neighbour before it strictly), so the offset lies in [−½, ½], reaching ½ only towards an
-    equal neighbour after it. u and v are cut to :data:`~harris_fpga.widths.SUBPIXEL_NORM`
-    significant bits (one shift for both) and the quotient rounded half away from zero. An axis
-    whose neighbour lies outside the image gets offset 0.
+    Per axis, the centroid of the positive scores over the 7×7 window around the pixel, each
+    weighed by :data:`~harris_fpga.widths.TAPER` along both axes (scores outside the image
+    are 0): ``m / t``, with t the weights' total and m their first moment. Both are cut by one
+    shift to leave t :data:`~harris_fpga.widths.SUBPIXEL_NORM` significant bits, the quotient
+    is rounded half away from zero and the offset limited to less than a pixel. On the
+    plateau a Harris score forms around an X-junction the centroid finds the junction, where
+    a parabola through the peak's neighbours stays by the peak.
     """
-    h, w = score.shape
     xs, ys = np.asarray(xs, dtype=np.int64), np.asarray(ys, dtype=np.int64)
-    p = np.pad(score, 1)
-    at = lambda dy, dx: p[ys + 1 + dy, xs + 1 + dx]
-    dx = _axis_offset(at(0, -1), at(0, 0), at(0, 1), (xs > 0) & (xs < w - 1))
-    dy = _axis_offset(at(-1, 0), at(0, 0), at(1, 0), (ys > 0) & (ys < h - 1))
-    return dx, dy
+    t, mx, my = _taper_sums(np.maximum(np.asarray(score, dtype=np.int64), 0), xs, ys)
+    shift = np.maximum(0, _bit_length(t) - fx.SUBPIXEL_NORM)
+    t = t >> shift
+    f = fx.SUBPIXEL_BITS
+
+    def axis(m):
+        mag = np.abs(m) >> shift
+        q = np.where(mag < t, (mag << (f + 1)) // np.maximum(t, 1), 1 << (f + 1))
+        return np.sign(m) * np.minimum((q + 1) >> 1, (1 << f) - 1)
+
+    return axis(mx), axis(my)
 
 
 def select(records, config):

@@ -20,21 +20,25 @@ trace      gxx + gyy                                   [0, 65 024]              
 score      det − ((k_num·trace²) >> k_shift)  floor 2  see score_bounds, ⊂ s32  s32
 =========  ==========================================  ========================  ==========
 
-Sub-pixel fit (per axis, on the three scores a, b, c across the corner b; ``u = b − a`` and
-``v = b − c`` are ≥ 0 at a local maximum, so the offset ``(u − v) / (2·(u + v))`` is in [−½, ½]):
+Sub-pixel centroid (of the weights w = max(score, 0) over the 7×7 window around each pixel,
+tapered by a = TAPER per axis, ``a(dx)·a(dy)``; ``m`` is either axis's first moment):
 
 =========  ==========================================  ========================  ==========
-u, v       b − a, b − c                                [0, 1 953 093 377]        u31
-shift      max(0, bit_length(u | v) − NORM)            [0, 31 − NORM]
-u′, v′     u >> shift, v >> shift      floor shift 3   [0, 2**NORM)              u(NORM)
-q2         ⌊|u′ − v′|·2**F / (u′ + v′)⌋               [0, 2**F]                 u(F+1)
-offset     ±((q2 + 1) >> 1), sign of u′ − v′           [−2**(F−1), 2**(F−1)]     s(F+1)
+w          max(score, 0)                               [0, DET_MAX]              u30
+v0, v1     Σ a(dy)·w, Σ a(dy)·dy·w down a column       [0, 12·W], [−9·W, 9·W]    u34, s35
+t          Σ a(dx)·v0 across the window                [0, 144·W]                u38
+mx, my     Σ a(dx)·dx·v0, Σ a(dx)·v1                   [−108·W, 108·W]           s38
+shift      max(0, bit_length(t) − NORM)                [0, 38 − NORM]
+t′, m′     t >> shift, |m| >> shift    floor shift 3   [0, 2**NORM), [0, 3·2**NORM)
+q          ⌊m′·2**(F+1) / t′⌋ if m′ < t′, else 2**(F+1)  [0, 2**(F+1)]            u(F+2)
+offset     sign(m)·min((q + 1) >> 1, 2**F − 1)         [−(2**F − 1), 2**F − 1]   s(F+1)
 =========  ==========================================  ========================  ==========
 
-F is :data:`SUBPIXEL_BITS`: the offset is in units of 1/2**F px, and NORM is
-:data:`SUBPIXEL_NORM`. Floor shift 3 keeps the divider NORM + 2 bits wide: ``u′ + v′ ≥
-2**(NORM − 1)`` whenever it shifts, so the truncation moves the offset by less than
-``2**(1 − NORM)`` px (a quarter of a unit), and the rounding by at most half a unit.
+W is :data:`DET_MAX`, the largest score; ``|m| ≤ 3·t`` since no weight lies more than 3 px
+from the centre. F is :data:`SUBPIXEL_BITS`: the offset is in units of 1/2**F px, limited to
+less than a pixel either way, and NORM is :data:`SUBPIXEL_NORM`. Floor shift 3 keeps the
+divider NORM + F + 1 bits wide: ``t′ ≥ 2**(NORM − 1)`` whenever it shifts, so the truncation
+moves the offset by less than ``2**(3 − NORM)`` px, and the rounding by at most half a unit.
 The RTL and the model take the same integer steps.
 
 Floor shift 1 divides by the kernel's total weight (making ``g`` a weighted mean) and by a
@@ -47,7 +51,8 @@ __all__ = [
     "GRAY_BITS", "GRAD_BITS", "SQUARE_BITS", "CROSS_BITS", "G_EXTRA_SHIFT", "G_DIAG_BITS",
     "G_CROSS_BITS", "DET_BITS", "TRACE_BITS", "SCORE_BITS", "SQUARE_MAX", "G_DIAG_MAX",
     "G_CROSS_MIN", "DET_MIN", "DET_MAX", "binomial", "g_shift", "score_bounds",
-    "SUBPIXEL_BITS", "SUBPIXEL_NORM", "DIFF_BITS", "OFFSET_BITS",
+    "SUBPIXEL_BITS", "SUBPIXEL_NORM", "SUBPIXEL_RADIUS", "TAPER", "WEIGHT_BITS",
+    "VSUM_BITS", "VMOMENT_BITS", "TOTAL_BITS", "MOMENT_BITS", "OFFSET_BITS",
     "HIST_MANTISSA", "HIST_BINS", "HIST_COUNT_BITS", "BUDGET_BITS", "BUDGET_STEP", "hist_bin",
     "hist_floor",
 ]
@@ -65,8 +70,14 @@ TRACE_BITS = 16            # 2·32 512 = 65 024 < 2**16
 SCORE_BITS = 32            # det − k·trace² > -(2**30 + 2**28)
 
 SUBPIXEL_BITS = 5          # offsets in 1/32 px
-SUBPIXEL_NORM = 8          # significant bits of u′, v′ at the divider
-DIFF_BITS = 31             # b − a of two scores with b ≥ a: < 842 320 896 + 1 110 772 481 < 2**31
+SUBPIXEL_NORM = 8          # significant bits of t′ at the divider
+SUBPIXEL_RADIUS = 3        # the centroid's 7×7 window
+TAPER = (1, 2, 2, 2, 2, 2, 1)  # its weights per axis: the outer ring counts half, a corner ¼
+WEIGHT_BITS = 30           # max(score, 0) ≤ DET_MAX = 1 057 030 144 < 2**30
+VSUM_BITS = 34             # 12·DET_MAX < 1.27e10 < 2**34
+VMOMENT_BITS = 35          # 9·DET_MAX < 9.52e9 < 2**34, signed
+TOTAL_BITS = 38            # 144·DET_MAX < 1.53e11 < 2**38
+MOMENT_BITS = 38           # 108·DET_MAX < 1.15e11 < 2**37, signed
 OFFSET_BITS = SUBPIXEL_BITS + 1
 
 # The corner budget's histogram of kept scores: each bin is one value of a small unsigned float

@@ -82,49 +82,55 @@ def test_config_rejects_types(kwargs, match):
 UNIT = 1 << fx.SUBPIXEL_BITS
 
 
-def _peak(a, b, c):
-    """A 3×3 score patch with a, b, c across the centre in both axes."""
-    return np.array([[0, a, 0], [a, b, c], [0, c, 0]], dtype=np.int64)
+def _float_centroid(score, x, y):
+    """The centroid of the tapered positive scores around (x, y), in float pixels."""
+    r = fx.SUBPIXEL_RADIUS
+    taper = np.array(fx.TAPER, dtype=float)
+    w = np.pad(np.maximum(np.asarray(score, dtype=float), 0), r)[y:y + 2 * r + 1, x:x + 2 * r + 1]
+    w = w * taper[:, None] * taper[None, :]
+    d = np.arange(-r, r + 1)
+    return (w.sum(0) * d).sum() / w.sum(), (w.sum(1) * d).sum() / w.sum()
 
 
-@pytest.mark.parametrize("a,b,c", [(0, 10, 10), (9, 10, 0), (5, 10, 5), (0, 100, 30),
-                                   (fx.score_bounds(HarrisConfig())[0],
-                                    fx.score_bounds(HarrisConfig())[1],
-                                    fx.score_bounds(HarrisConfig())[0]),
-                                   (fx.score_bounds(HarrisConfig())[0],
-                                    fx.score_bounds(HarrisConfig())[1], 1),
-                                   (1, 2, 2), (123456789, 123456790, -5)])
-def test_subpixel_offset_is_the_parabola_vertex(a, b, c):
-    score = _peak(a, b, c)
-    dx, dy = subpixel_offsets(score, [1], [1])
-    exact = (a - c) / (2 * (a - 2 * b + c))
-    assert dx[0] == dy[0]
-    assert abs(dx[0] / UNIT - exact) <= 0.5 / UNIT + 2.0 ** (1 - fx.SUBPIXEL_NORM)
-    assert abs(dx[0]) <= UNIT // 2
+@pytest.mark.parametrize("seed", range(6))
+def test_subpixel_offset_is_the_rounded_centroid(seed):
+    # Truncating t and m to NORM significant bits moves the quotient by less than 2**(3 − NORM)
+    # px, the rounding by half a unit.
+    rng = np.random.default_rng(seed)
+    lo, hi = fx.score_bounds(HarrisConfig())
+    score = rng.integers(lo, hi, (9, 9), endpoint=True) >> rng.integers(0, 28)
+    score[4, 4] = hi >> 1
+    dx, dy = subpixel_offsets(score, [4], [4])
+    for got, exact in zip((dx[0], dy[0]), _float_centroid(score, 4, 4)):
+        want = np.clip(exact, -(UNIT - 1) / UNIT, (UNIT - 1) / UNIT)
+        assert abs(got / UNIT - want) <= 0.5 / UNIT + 2.0 ** (3 - fx.SUBPIXEL_NORM)
 
 
-def test_subpixel_offset_reaches_half_towards_an_equal_later_neighbour():
-    dx, dy = subpixel_offsets(_peak(0, 7, 7), [1], [1])
+def test_subpixel_offset_finds_the_middle_of_a_plateau():
+    # Equal scores on a 2×2 block: the centroid lies halfway between, half a pixel from the
+    # first of them (the one the suppression keeps).
+    score = np.zeros((9, 9), dtype=np.int64)
+    score[4:6, 4:6] = 1000
+    dx, dy = subpixel_offsets(score, [4], [4])
     assert dx[0] == dy[0] == UNIT // 2
-    dx, _ = subpixel_offsets(np.array([[3, 9, 1]]), [1], [0])
-    assert dx[0] == -round((9 - 3 - (9 - 1)) / (2 * (6 + 8)) * -UNIT)
 
 
-def test_subpixel_offset_is_zero_where_a_neighbour_is_outside():
-    score = np.array([[9, 1, 0], [1, 0, 0]])
-    dx, dy = subpixel_offsets(score, [0], [0])
+def test_subpixel_offset_is_less_than_a_pixel_and_zero_without_positive_scores():
+    score = np.zeros((7, 7), dtype=np.int64)
+    score[:, 6] = 50
+    dx, dy = subpixel_offsets(score, [3, 0, 6], [3, 3, 3])
+    assert list(dx) == [UNIT - 1, 0, 0] and list(dy) == [0, 0, 0]
+    dx, dy = subpixel_offsets(-np.ones((5, 5), dtype=np.int64), [2], [2])
     assert dx[0] == dy[0] == 0
 
 
 def test_subpixel_offsets_are_symmetric():
     rng = np.random.default_rng(3)
-    for _ in range(200):
-        a, c = rng.integers(-2 ** 30, 2 ** 29, 2)
-        b = max(a, c) + rng.integers(1, 2 ** 29)
-        d1, _ = subpixel_offsets(np.array([[a, b, c]]), [1], [0])
-        d2, _ = subpixel_offsets(np.array([[c, b, a]]), [1], [0])
-        if a != c:
-            assert d1[0] == -d2[0]
+    for _ in range(50):
+        score = rng.integers(-2 ** 30, 2 ** 30, (7, 7))
+        d1 = subpixel_offsets(score, [3], [3])
+        d2 = subpixel_offsets(score[::-1, ::-1], [3], [3])
+        assert d1[0][0] == -d2[0][0] and d1[1][0] == -d2[1][0]
 
 
 def _records(points):

@@ -30,9 +30,9 @@ from ..serial.top import SerialDetector
 #: 1024 rather than 640: the line buffers then fill their block RAMs exactly, so no read-data
 #: multiplexers join part-used RAMs, which costs fewer logic cells; 1280 needs more block RAM
 #: than the UP5K has. The logic squares' tables take the other 12 block RAMs, so the 5×5 window
-#: (10 such squares) does not fit, and neither do the grid selection and the budget unit
-#: (``--cell 32``, ``--budget-unit``), whose memories need block RAM; ``--subpixel`` needs
-#: none, and with the tables in block RAM is untried.
+#: (10 such squares) does not fit, and neither do the grid selection, the budget unit and the
+#: sub-pixel unit (``--cell 32``, ``--budget-unit``, ``--subpixel``), whose memories need block
+#: RAM: the sub-pixel unit's six lines of scores alone would take 48.
 DEFAULTS = dict(max_width=1024, gaussian=3, clock_mhz=45.0, baud=3_000_000,
                 seeds=(1, 2, 3, 4, 5, 6), cell=0, per_cell=1, subpixel=False, budget_unit=False)
 

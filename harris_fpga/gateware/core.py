@@ -166,11 +166,13 @@ class HarrisDetector(wiring.Component):
                                              registered_mask=self._registered_mask)
         units["harris"] = harris = HarrisExtractor(gauss.output_layout, config=cfg, taps=taps,
                                                    multiplier=self._multiplier)
-        units["nms"] = last = NonMaxSuppression(harris.output_layout, max_width=cfg.max_width,
-                                                line_memory=self._line_memory,
-                                                neighbours=cfg.subpixel, gated=False)
+        last = harris
         if cfg.subpixel:
-            units["subpixel"] = last = SubPixel(last.output_layout)
+            units["subpixel"] = last = SubPixel(harris.output_layout, max_width=cfg.max_width,
+                                                line_memory=self._line_memory, gated=False,
+                                                registered_mask=self._registered_mask)
+        units["nms"] = last = NonMaxSuppression(last.output_layout, max_width=cfg.max_width,
+                                                line_memory=self._line_memory, gated=False)
         units["threshold"] = thr = ThresholdingUnit(last.output_layout)
         # The pipeline's ready, which every stage's registers are enabled by, is one
         # flip-flop: the ready of a skid buffer after the thresholding unit. A ready worked

@@ -9,7 +9,6 @@ from .line_memory import LineMemory
 from .pmu import PixelManagementUnit
 from .stream import Latency, Stage, register, stage
 from .stream_buffer import StreamBuffer, column_layout
-from .subpixel import neighbours_layout
 
 __all__ = ["NonMaxSuppression"]
 
@@ -34,9 +33,8 @@ class NonMaxSuppression(Stage):
     eight; the buffers hold one line of scores (the row below is the input) and one line of
     the three comparisons each pixel made with the row below, for that row's use. One clock
     compares, the memory's read of the row above's answers follows, and their AND is the
-    output register's input. With ``neighbours`` it also passes on the four scores beside the
-    centre, which the sub-pixel fit needs: the north one is stored beside the answers for the
-    row below.
+    output register's input. Fields of the input besides the score (the sub-pixel offsets, the
+    taps) pass on with their pixel.
 
     Parameters
     ----------
@@ -44,21 +42,17 @@ class NonMaxSuppression(Stage):
     max_width : int
     line_memory : callable
         Makes the buffers' lines (see :class:`~.stream_buffer.StreamBuffer`).
-    neighbours : bool
-        Also output ``nbr``, the scores beside the centre.
     gated : bool
         Whether the input waits while its line buffer flushes (see
         :class:`~.stream_buffer.StreamBuffer`).
 
     Attributes
     ----------
-    i : In(stream.Signature(framed({score: s32, taps})))
-    o : Out(stream.Signature(framed({score: s32, is_max: 1, nbr: neighbours_layout(), taps})))
-        ``nbr`` only with ``neighbours``.
+    i : In(stream.Signature(framed({score: s32, …, taps})))
+    o : Out(stream.Signature(framed({score: s32, is_max: 1, …, taps})))
     """
 
-    def __init__(self, input_layout, *, max_width, line_memory=LineMemory, neighbours=False,
-                 gated=True):
+    def __init__(self, input_layout, *, max_width, line_memory=LineMemory, gated=True):
         check_layout(input_layout, {"score": fx.SCORE, "taps": None})
         if not isinstance(max_width, int):
             raise TypeError(f"Maximum width must be an integer, not {max_width!r}")
@@ -66,36 +60,29 @@ class NonMaxSuppression(Stage):
             raise ValueError(f"Maximum width must be a positive integer, not {max_width!r}")
         self._input_layout = input_layout
         self._max_width = max_width
-        self._neighbours = bool(neighbours)
         taps = input_layout["taps"].shape
+        # The fields passed on beside the taps, which keep their place last.
+        self._passed = {name: input_layout[name].shape for name, _ in input_layout
+                        if name not in ("score", "taps")}
         self._lines = StreamBuffer(input_layout, rows=2, lag=1, max_width=max_width,
                                    line_memory=line_memory, gated=gated)
-        # Each pixel's answers for the row below, and with the neighbours its own score.
-        self._answer_bits = len(_DOWN) + (fx.SCORE.width if self._neighbours else 0)
-        self._answers = line_memory(unsigned(self._answer_bits), max_width)
-        beside = {"west": fx.SCORE, "east": fx.SCORE, "south": fx.SCORE} if neighbours else {}
+        # Each pixel's answers for the row below.
+        self._answers = line_memory(unsigned(len(_DOWN)), max_width)
         self._compared_layout = data.StructLayout({
-            "score": fx.SCORE, "taps": taps, "x": range(max_width),
+            "score": fx.SCORE, **self._passed, "taps": taps, "x": range(max_width),
             # The column the answers' read is for: x + 1, or 0 after the line's last pixel.
             "read_x": range(max_width),
             # c ≥ n for each later neighbour, and whether it is in the image.
             "ge": unsigned(len(_LATER)), "later_ok": unsigned(len(_LATER)),
-            "west_ok": 1, "east_ok": 1, **beside})
-        fields = {"score": fx.SCORE, "is_max": 1}
-        if self._neighbours:
-            fields["nbr"] = neighbours_layout()
-        output_layout = data.StructLayout({**fields, "taps": taps})
+            "west_ok": 1, "east_ok": 1})
+        output_layout = data.StructLayout({"score": fx.SCORE, "is_max": 1, **self._passed,
+                                           "taps": taps})
         super().__init__(input_layout, output_layout)
 
     @property
     def max_width(self):
         """Longest line held."""
         return self._max_width
-
-    @property
-    def neighbours(self):
-        """Whether the scores beside the centre are output."""
-        return self._neighbours
 
     @property
     def latency(self):
@@ -138,17 +125,14 @@ class NonMaxSuppression(Stage):
         m.d.comb += [
             c.score.eq(centre.score), c.taps.eq(centre.taps), c.x.eq(x), c.read_x.eq(x_next),
             c.west_ok.eq(col_ok[0]), c.east_ok.eq(col_ok[2]),
+            *(getattr(c, name).eq(getattr(centre, name)) for name in self._passed),
         ]
-        if self._neighbours:
-            m.d.comb += [c.west.eq(win[0].col[0].score), c.east.eq(win[2].col[0].score),
-                         c.south.eq(win[1].col[1].score)]
         with m.If(pmu.o.valid & pmu.o.ready):
             m.d.sync += [x.eq(x_next), x_inc.eq(x_next + 1)]
 
         # The answers: written at the pixel's column, read one column ahead (see above).
         cv = compared.payload.value
-        mine = Cat(*(cv.ge[list(_LATER).index(d)] for d in _DOWN),
-                   *([cv.score] if self._neighbours else []))
+        mine = Cat(*(cv.ge[list(_LATER).index(d)] for d in _DOWN))
         m.d.comb += [
             answers.w_addr.eq(cv.x), answers.w_data.eq(mine),
             answers.we.eq(advance & compared.valid),
@@ -157,7 +141,7 @@ class NonMaxSuppression(Stage):
 
         # Clocks 2 …: the pixel waits for its read with what it has.
         waiting_layout = data.StructLayout({"compared": self._compared_layout,
-                                            "own": 1, "mine": unsigned(self._answer_bits)})
+                                            "own": 1, "mine": unsigned(len(_DOWN))})
         waiting = compared
         for k in range(lat):
             w, waiting_next = stage(m, waiting, waiting_layout, name=f"waiting{k}")
@@ -173,8 +157,8 @@ class NonMaxSuppression(Stage):
         # The answers of the row above: north-east (this read), north and north-west (the two
         # reads before, held while no pixel passes).
         north_east = Mux(here.own, here.mine, answers.r_data)
-        north = Signal(self._answer_bits)
-        north_west = Signal(self._answer_bits)
+        north = Signal(len(_DOWN))
+        north_west = Signal(len(_DOWN))
         west_ge = Signal()                          # the west neighbour's answer to "≥ east"
         above = Signal()                            # a row above this pixel's exists
         with m.If(advance & waiting.valid):
@@ -196,12 +180,6 @@ class NonMaxSuppression(Stage):
             out.score.eq(hc.score),
             out.is_max.eq(Cat(*beats).all()),
             out.taps.eq(hc.taps),
+            *(getattr(out, name).eq(getattr(hc, name)) for name in self._passed),
         ]
-        if self._neighbours:
-            m.d.comb += [
-                out.nbr.west.eq(hc.west), out.nbr.east.eq(hc.east),
-                out.nbr.north.eq(north[len(_DOWN):]), out.nbr.south.eq(hc.south),
-                out.nbr.x_ok.eq(hc.west_ok & hc.east_ok),
-                out.nbr.y_ok.eq(above & hc.later_ok[list(_LATER).index("s")]),
-            ]
         return m

@@ -1,173 +1,240 @@
-"""Sub-pixel refinement: the offset of the score's peak from each pixel, per axis."""
+"""Sub-pixel refinement: the centroid of the scores around each pixel, per axis."""
 
 from amaranth.hdl import Module, Mux, unsigned
-from amaranth.lib import data
+from amaranth.lib import data, wiring
 
 from .. import fixedpoint as fx
+from .arith import Minus, shifted_terms, sum_stages, tree_depth
 from .layouts import check_layout
-from .stream import Latency, Stage, register, stage
+from .line_memory import LineMemory
+from .pmu import PixelManagementUnit
+from .stream import Latency, Stage, datapath, framed_stream, register, stage
+from .stream_buffer import StreamBuffer
 
-__all__ = ["SubPixel", "neighbours_layout"]
+__all__ = ["SubPixel"]
 
 _F = fx.SUBPIXEL_BITS
 _NORM = fx.SUBPIXEL_NORM
-
-
-def neighbours_layout():
-    """The four scores beside a pixel, and whether each axis has both inside the image."""
-    return data.StructLayout({"west": fx.SCORE, "east": fx.SCORE, "north": fx.SCORE,
-                              "south": fx.SCORE, "x_ok": 1, "y_ok": 1})
+_R = fx.SUBPIXEL_RADIUS
+_SIZE = 2 * _R + 1
+#: |m| ≤ 3·t, a magnitude one bit narrower than the signed moment.
+_MAG = unsigned(fx.MOMENT_BITS - 1)
+#: The groups of 8 bits of t, from bit NORM up, that the normalising shift looks for the top
+#: bit in.
+_GROUPS = range(_NORM, fx.TOTAL.width, 8)
+_NEAR = _NORM + 7                                # bits of t shifted by its top bit's group
+_AXES = ("x", "y")
+#: Terms added a clock: the sums are up to 38 bits wide, and three terms a clock at that width
+#: do not fit 150 MHz on an ECP5-6.
+_PER_CLOCK = 2
 
 
 def _axis(shape):
     return data.StructLayout({"x": shape, "y": shape})
 
 
-class SubPixel(Stage):
-    """Computes, for every pixel, the separable quadratic fit of its 3×3 scores
-    (:func:`harris_fpga.model.subpixel_offsets`), in offsets of 1/2**SUBPIXEL_BITS px.
+def _weighted(values, weights):
+    """The shifted terms of ``Σ weights[k]·values[k]``, negative weights subtracted."""
+    terms = []
+    for value, weight in zip(values, weights):
+        terms += shifted_terms(value, abs(weight)) if weight > 0 else [
+            Minus(t) for t in shifted_terms(value, -weight)]
+    return terms
 
-    Every pixel is fitted, one per clock; the offsets only mean something at local maxima,
-    which are the only pixels whose offsets are used.
+
+def _moment(weights):
+    return [a * (k - _R) for k, a in enumerate(weights)]
+
+
+class SubPixel(Stage):
+    """Refines every pixel's position to the tapered centroid of the positive scores in its
+    7×7 window (:func:`harris_fpga.model.subpixel_offsets`), in 1/2**SUBPIXEL_BITS px.
+
+    It stands before the suppression, one pixel per clock, and hands each pixel's score on
+    with its offsets: they only mean something at the local maxima the suppression then
+    picks, the only pixels whose offsets are used. The window is separable: line buffers give
+    each pixel its column of seven scores, whose weighted sum and first moment a
+    :class:`~.pmu.PixelManagementUnit` then sums across the line; one shift leaves the total
+    NORM significant bits, and a restoring divider, one stage per quotient bit, divides.
+
+    Parameters
+    ----------
+    input_layout : Layout
+        ``{score: s32, taps}``.
+    max_width : int
+    line_memory : callable
+        Makes the buffers' lines (see :class:`~.stream_buffer.StreamBuffer`).
+    gated : bool
+        Whether the input waits while its line buffer flushes (see
+        :class:`~.stream_buffer.StreamBuffer`).
+    registered_mask : bool
+        Where the window zeroes the columns outside the line (see
+        :class:`~.pmu.PixelManagementUnit`); the offsets are the same.
 
     Attributes
     ----------
-    i : In(stream.Signature(framed({score, is_max, nbr: neighbours_layout(), taps})))
-    o : Out(stream.Signature(framed({score, is_max, dx: s6, dy: s6, taps})))
+    i : In(stream.Signature(framed({score: s32, taps})))
+    o : Out(stream.Signature(framed({score: s32, dx: s6, dy: s6, taps})))
     """
 
-    #: Registers: the differences, their groups' top bits, the operands shifted by the top
-    #: group, the shifted operands, the divider's operands, one per quotient bit and the
-    #: rounded offsets.
-    LATENCY = Latency(cycles=5 + (_F + 1) + 1)
-
-    def __init__(self, input_layout):
-        check_layout(input_layout, {"score": fx.SCORE, "is_max": None,
-                                    "nbr": neighbours_layout(), "taps": None})
+    def __init__(self, input_layout, *, max_width, line_memory=LineMemory, gated=True,
+                 registered_mask=True):
+        check_layout(input_layout, {"score": fx.SCORE, "taps": None})
+        if not isinstance(registered_mask, bool):
+            raise TypeError(f"Registered mask must be a bool, not {registered_mask!r}")
+        self._input_layout = input_layout
+        self._registered_mask = registered_mask
+        self._lines = StreamBuffer(input_layout, rows=_SIZE, max_width=max_width,
+                                   line_memory=line_memory, gated=gated)
         self._taps = input_layout["taps"].shape
         super().__init__(input_layout, data.StructLayout({
-            "score": fx.SCORE, "is_max": 1, "dx": fx.OFFSET, "dy": fx.OFFSET,
-            "taps": self._taps}))
+            "score": fx.SCORE, "dx": fx.OFFSET, "dy": fx.OFFSET, "taps": self._taps}))
+
+    @property
+    def max_width(self):
+        """Longest line held."""
+        return self._lines.max_width
 
     @property
     def latency(self):
-        return self.LATENCY
+        """The line buffers, the weights' register, the column sums, the window, the row sums,
+        the magnitudes, two clocks of shift, the divider's operands, one clock per quotient
+        bit and the offsets' register.
+        """
+        sums = tree_depth(len(_weighted(range(_SIZE), _moment(fx.TAPER))), _PER_CLOCK)
+        return (self._lines.latency + PixelManagementUnit.window_latency(_SIZE)
+                + Latency(cycles=1 + 2 * sums + 4 + (_F + 1) + 1))
 
     def _stage(self, m, prev, fields, name):
-        """A registered stage after ``prev`` carrying ``fields`` and the pass-through ones."""
-        layout = data.StructLayout({"score": fx.SCORE, "is_max": 1, "taps": self._taps,
-                                    **fields})
+        """A registered stage after ``prev`` carrying ``fields`` and the centre pixel."""
+        layout = data.StructLayout({"centre": self._input_layout, **fields})
         value, nxt = stage(m, prev, layout, name=name)
-        pv = prev.payload.value
-        m.d.comb += [value.score.eq(pv.score), value.is_max.eq(pv.is_max),
-                     value.taps.eq(pv.taps)]
+        m.d.comb += value.centre.eq(prev.payload.value.centre)
         return nxt, value
 
     def elaborate(self, platform):
-        # The fit per axis is (u − v) / (2·(u + v)) with u = b − a, v = b − c (see
-        # fixedpoint). One shift cuts u and v to NORM significant bits, so the divider is a
-        # few bits wide; it is a restoring divider with one stage per quotient bit, each stage
-        # a (NORM + F + 1)-bit compare and subtract, so it takes a pixel per clock.
         m = Module()
-        axes = ("x", "y")
-        ok = _axis(1)
+        m.submodules.lines = lines = self._lines
+        wiring.connect(m, wiring.flipped(self.i), lines.i)
+        centre_layout = self._input_layout
 
-        s, v = self._stage(m, self.i, {"u": _axis(fx.DIFF), "v": _axis(fx.DIFF), "ok": ok},
-                           "diff")
-        n = self.i.payload.value.nbr
-        for a, (before, after) in zip(axes, (("west", "east"), ("north", "south"))):
-            centre = self.i.payload.value.score
-            m.d.comb += [
-                v.u[a].eq(centre - getattr(n, before)),
-                v.v[a].eq(centre - getattr(n, after)),
-                v.ok[a].eq(getattr(n, f"{a}_ok")),
-            ]
+        # The weights: each score of the column, or 0 where it is negative (rows outside the
+        # frame read as 0).
+        col = lines.o.payload.value.col
+        w, weights = stage(m, lines.o, data.StructLayout({
+            "w": data.ArrayLayout(fx.WEIGHT, _SIZE), "centre": centre_layout}), name="weights")
+        m.d.comb += w.centre.eq(col[_R])
+        for k in range(_SIZE):
+            m.d.comb += w.w[k].eq(Mux(col[k].score[-1], 0, col[k].score[:fx.WEIGHT.width]))
 
-        # The shift that leaves the operands NORM significant bits (their bit length less
-        # NORM, or 0) in three clocks: a priority encoder and a barrel shifter in one clock do
-        # not fit 150 MHz, nor do either over the 23 bits at once (the encoder over them
-        # stopped a 150 MHz ULX3S build, 7.2 ns, 6 logic levels, and the shifter by its
-        # 5-bit amount, 7.1 ns, 6 levels). Bit b of the group of 8 that holds the top bit
-        # gives the shift b + 1 − NORM: first each group's top bit and whether it has one,
-        # then the shift by the top group's first bit, which picks the operands' copies
-        # shifted by a constant, and its top bit's place in it; the last shift is by that
-        # place, 0 to 7.
-        groups = range(_NORM, fx.DIFF.width, 8)
-        near = _NORM + 7                         # bits of an operand shifted by its group
+        # Down the column: the tapered sum v0 and first moment v1.
+        vsum_layout = data.StructLayout({"v0": fx.VSUM, "v1": fx.VMOMENT,
+                                         "centre": centre_layout})
+        vsum = datapath(framed_stream(vsum_layout).create(path=("vsum",)))
+        ws = weights.payload.value.w
+        sum_stages(m, weights, {"v0": (_weighted(ws, fx.TAPER), fx.VSUM),
+                                "v1": (_weighted(ws, _moment(fx.TAPER)), fx.VMOMENT)},
+                   (weights.payload.value.centre, centre_layout), name="vertical",
+                   into=(vsum, lambda out, sums, centre: [
+                       out.v0.eq(sums["v0"]), out.v1.eq(sums["v1"]), out.centre.eq(centre)]),
+                   per_clock=_PER_CLOCK)
+
+        # Across the window of column sums, zeroed outside the line: t, mx and my.
+        m.submodules.pmu = pmu = PixelManagementUnit(vsum_layout, cols=_SIZE,
+                                                     registered_mask=self._registered_mask)
+        wiring.connect(m, vsum, pmu.i)
+        win = pmu.o.payload.value.win
+        sums_layout = data.StructLayout({"t": fx.TOTAL, "m": _axis(fx.MOMENT),
+                                         "centre": centre_layout})
+        sums = datapath(framed_stream(sums_layout).create(path=("sums",)))
+        v0s, v1s = [c.v0 for c in win], [c.v1 for c in win]
+        sum_stages(m, pmu.o, {"t": (_weighted(v0s, fx.TAPER), fx.TOTAL),
+                              "mx": (_weighted(v0s, _moment(fx.TAPER)), fx.MOMENT),
+                              "my": (_weighted(v1s, fx.TAPER), fx.MOMENT)},
+                   (win[_R].centre, centre_layout), name="horizontal",
+                   into=(sums, lambda out, s, centre: [
+                       out.t.eq(s["t"]), out.m.x.eq(s["mx"]), out.m.y.eq(s["my"]),
+                       out.centre.eq(centre)]),
+                   per_clock=_PER_CLOCK)
+
+        # The moments' magnitudes and signs, and the group of 8 bits of t that holds its top
+        # bit with that bit's place in it: the shift that leaves t NORM significant bits (its
+        # bit length less NORM, or 0) is then taken in two clocks, first by the group's
+        # constant, then by the place, 0 to 7 (a priority encoder and a barrel shifter in one
+        # clock do not fit 150 MHz).
+        s, v = self._stage(m, sums, {
+            "t": fx.TOTAL, "mag": _axis(_MAG), "neg": _axis(1), "nz": _axis(1),
+            "found": unsigned(len(_GROUPS)), "top": data.ArrayLayout(range(8), len(_GROUPS))},
+            "magnitudes")
+        sv = sums.payload.value
+        m.d.comb += v.t.eq(sv.t)
+        for a in _AXES:
+            moment = sv.m[a]
+            m.d.comb += [v.mag[a].eq(Mux(moment[-1], -moment, moment)),
+                         v.neg[a].eq(moment[-1]), v.nz[a].eq(moment.any())]
+        for g, low in enumerate(_GROUPS):
+            bits = sv.t[low:low + 8]
+            m.d.comb += v.found[g].eq(bits.any())
+            for bit in range(len(bits)):
+                with m.If(bits[bit]):
+                    m.d.comb += v.top[g].eq(bit)
+        signs = {"neg": _axis(1), "nz": _axis(1)}
+
+        def keep_signs(v, pv):
+            m.d.comb += [v.neg.eq(pv.neg), v.nz.eq(pv.nz)]
+
         prev = s
-        s, v = self._stage(m, prev, {"u": _axis(fx.DIFF), "v": _axis(fx.DIFF),
-                                     "found": _axis(unsigned(len(groups))),
-                                     "top": _axis(data.ArrayLayout(range(8), len(groups))),
-                                     "ok": ok}, "groups")
+        s, v = self._stage(m, prev, {"t": unsigned(_NEAR), "mag": _axis(unsigned(_NEAR + 2)),
+                                     "rest": range(8), **signs}, "lead")
         pv = prev.payload.value
-        for a in axes:
-            either = pv.u[a] | pv.v[a]
-            for g, low in enumerate(groups):
-                bits = either[low:low + 8]
-                m.d.comb += v.found[a][g].eq(bits.any())
-                for bit in range(len(bits)):
-                    with m.If(bits[bit]):
-                        m.d.comb += v.top[a][g].eq(bit)
-            m.d.comb += [v.u[a].eq(pv.u[a]), v.v[a].eq(pv.v[a]), v.ok[a].eq(pv.ok[a])]
+        keep_signs(v, pv)
+        m.d.comb += [v.t.eq(pv.t), v.mag.x.eq(pv.mag.x), v.mag.y.eq(pv.mag.y)]
+        for g, low in enumerate(_GROUPS):
+            with m.If(pv.found[g]):
+                m.d.comb += [v.t.eq(pv.t >> (low + 1 - _NORM)), v.rest.eq(pv.top[g])]
+                m.d.comb += [v.mag[a].eq(pv.mag[a] >> (low + 1 - _NORM)) for a in _AXES]
 
         prev = s
-        s, v = self._stage(m, prev, {"u": _axis(unsigned(near)), "v": _axis(unsigned(near)),
-                                     "rest": _axis(range(8)), "ok": ok}, "lead")
+        s, v = self._stage(m, prev, {"t": unsigned(_NORM), "mag": _axis(unsigned(_NORM + 2)),
+                                     **signs}, "shift")
         pv = prev.payload.value
-        for a in axes:
-            m.d.comb += [v.u[a].eq(pv.u[a]), v.v[a].eq(pv.v[a]), v.ok[a].eq(pv.ok[a])]
-            for g, low in enumerate(groups):
-                with m.If(pv.found[a][g]):
-                    m.d.comb += [v.u[a].eq(pv.u[a] >> (low + 1 - _NORM)),
-                                 v.v[a].eq(pv.v[a] >> (low + 1 - _NORM)),
-                                 v.rest[a].eq(pv.top[a][g])]
+        keep_signs(v, pv)
+        m.d.comb += v.t.eq((pv.t >> pv.rest)[:_NORM])
+        m.d.comb += [v.mag[a].eq((pv.mag[a] >> pv.rest)[:_NORM + 2]) for a in _AXES]
 
+        # The divider's operands: m′·2**(F+1) over t′, where m′ < t′; a moment m′ ≥ t′ puts
+        # the centroid a pixel or more away, and its offset is the largest there is.
+        num = unsigned(_NORM + _F + 1)
+        div = {"rem": _axis(num), "den": unsigned(_NORM), "big": _axis(1),
+               "q": _axis(unsigned(_F + 1)), **signs}
         prev = s
-        s, v = self._stage(m, prev, {"u": _axis(unsigned(_NORM)), "v": _axis(unsigned(_NORM)),
-                                     "ok": ok}, "shift")
+        s, v = self._stage(m, prev, div, "operands")
         pv = prev.payload.value
-        for a in axes:
-            m.d.comb += [v.u[a].eq((pv.u[a] >> pv.rest[a])[:_NORM]),
-                         v.v[a].eq((pv.v[a] >> pv.rest[a])[:_NORM]), v.ok[a].eq(pv.ok[a])]
+        keep_signs(v, pv)
+        m.d.comb += v.den.eq(pv.t)
+        for a in _AXES:
+            m.d.comb += [v.rem[a].eq(pv.mag[a][:_NORM] << (_F + 1)),
+                         v.big[a].eq(pv.mag[a] >= pv.t)]
 
-        num = unsigned(_NORM + _F)
-        prev = s
-        s, v = self._stage(m, prev, {"rem": _axis(num), "den": _axis(unsigned(_NORM + 1)),
-                                     "neg": _axis(1), "q": _axis(unsigned(_F + 1)), "ok": ok},
-                           "norm")
-        pv = prev.payload.value
-        for a in axes:
-            u, w = pv.u[a], pv.v[a]
-            m.d.comb += [
-                v.rem[a].eq(Mux(u >= w, u - w, w - u) << _F),
-                v.den[a].eq(u + w),
-                v.neg[a].eq(u < w),
-                v.ok[a].eq(pv.ok[a]),
-            ]
-
-        # One quotient bit per stage, the highest first: |u′ − v′| ≤ u′ + v′, so the
-        # quotient is at most 2**F and its top bit is bit F.
+        # One quotient bit per stage, the highest first.
         for bit in reversed(range(_F + 1)):
             prev = s
-            s, v = self._stage(m, prev, {"rem": _axis(num), "den": _axis(unsigned(_NORM + 1)),
-                                         "neg": _axis(1), "q": _axis(unsigned(_F + 1)),
-                                         "ok": ok}, f"div{bit}")
+            s, v = self._stage(m, prev, div, f"div{bit}")
             pv = prev.payload.value
-            for a in axes:
-                step = pv.den[a] << bit
+            keep_signs(v, pv)
+            m.d.comb += [v.den.eq(pv.den), v.big.eq(pv.big)]
+            step = pv.den << bit
+            for a in _AXES:
                 fits = pv.rem[a] >= step
-                m.d.comb += [
-                    v.rem[a].eq(Mux(fits, pv.rem[a] - step, pv.rem[a])),
-                    v.den[a].eq(pv.den[a]),
-                    v.neg[a].eq(pv.neg[a]),
-                    v.q[a].eq(pv.q[a] | (fits << bit)),
-                    v.ok[a].eq(pv.ok[a]),
-                ]
+                m.d.comb += [v.rem[a].eq(Mux(fits, pv.rem[a] - step, pv.rem[a])),
+                             v.q[a].eq(pv.q[a] | (fits << bit))]
 
         out = register(m, s, self.o)
         pv = s.payload.value
-        m.d.comb += [out.score.eq(pv.score), out.is_max.eq(pv.is_max), out.taps.eq(pv.taps)]
-        for a in axes:
-            half = (pv.q[a] + 1) >> 1
-            m.d.comb += getattr(out, f"d{a}").eq(Mux(pv.ok[a], Mux(pv.neg[a], -half, half), 0))
+        m.d.comb += [out.score.eq(pv.centre.score), out.taps.eq(pv.centre.taps)]
+        for a in _AXES:
+            rounded = (pv.q[a] + 1) >> 1
+            size = Mux(pv.big[a] | rounded[_F], (1 << _F) - 1, rounded)
+            m.d.comb += getattr(out, f"d{a}").eq(
+                Mux(pv.nz[a], Mux(pv.neg[a], -size, size), 0))
         return m

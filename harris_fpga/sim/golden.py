@@ -11,6 +11,7 @@ import time
 
 import numpy as np
 
+from .. import widths as fx
 from ..model import STAGES, budget_threshold, harris_stages, maxima_records, select
 
 __all__ = ["BAND_ROWS", "halo", "model_bands", "primed_threshold", "mismatches", "BandChecker",
@@ -25,9 +26,9 @@ _POLL_S = 0.01
 
 def halo(config):
     """Rows of input on each side that a band's outputs depend on: the Sobel's one, the
-    Gaussian's radius, and the suppression's one.
+    Gaussian's radius, and the suppression's one or the sub-pixel window's radius.
     """
-    return config.radius + 2
+    return config.radius + 1 + (fx.SUBPIXEL_RADIUS if config.subpixel else 1)
 
 
 def _band(gray, config, y0, y1, *, records=False):

@@ -49,7 +49,6 @@ _SMOOTHED = Gaussian(_PRODUCTS, size=3).output_layout
 _SCORES = HarrisExtractor(_SMOOTHED).output_layout
 _MAXIMA = NonMaxSuppression(_SCORES, max_width=3).output_layout
 _MASKED = ThresholdingUnit(_MAXIMA).output_layout
-_NEIGHBOURS = NonMaxSuppression(_SCORES, max_width=3, neighbours=True).output_layout
 # The stream buffer and the window move values without looking at them, bit by bit through the
 # same multiplexers, so a one-bit value stands for any width (data independence).
 _BIT = unsigned(1)
@@ -108,8 +107,8 @@ PROOFS = [
            depth=14, live_depth=16),
     *stage("NMS", lambda: NonMaxSuppression(_SCORES, max_width=3), LINES,
            depth=18, live_depth=24),
-    *stage("sub-pixel unit", lambda: SubPixel(_NEIGHBOURS), SMALL, depth=14,
-           live_depth=14 + SubPixel.LATENCY.cycles),
+    *stage("sub-pixel unit", lambda: SubPixel(_SCORES, max_width=3), LINES, depth=20,
+           live_depth=24 + SubPixel(_SCORES, max_width=3).latency.at(3)),
     *stage("thresholding unit", lambda: ThresholdingUnit(_MAXIMA), SMALL,
            depth=14, live_depth=14),
     Proof("detector (3×3, 3-pixel lines)", "rules", lambda: CoreRules(**_CORE), "bmc", 40,

@@ -1,43 +1,28 @@
 import numpy as np
 import pytest
-from amaranth.hdl import Module
-from amaranth.lib import data, wiring
+from amaranth.lib import data
 
 from harris_fpga import HarrisConfig, fixedpoint as fx, model
-from harris_fpga.gateware.nms import NonMaxSuppression
 from harris_fpga.gateware.subpixel import SubPixel
 from tests.streams import frame_payloads, run_unit
 
 LAYOUT = data.StructLayout({"score": fx.SCORE, "taps": data.StructLayout({})})
 
 
-class _Fit(wiring.Component):
-    """The suppression, which holds the 3×3 scores, feeding the sub-pixel unit."""
-
-    def __init__(self):
-        self.nms = NonMaxSuppression(LAYOUT, max_width=16, neighbours=True)
-        self.sub = SubPixel(self.nms.output_layout)
-        super().__init__({"i": wiring.In(self.nms.i.signature.flip()),
-                          "o": wiring.Out(self.sub.o.signature)})
-
-    def elaborate(self, platform):
-        m = Module()
-        m.submodules.nms, m.submodules.sub = self.nms, self.sub
-        wiring.connect(m, wiring.flipped(self.i), self.nms.i)
-        wiring.connect(m, self.nms.o, self.sub.i)
-        wiring.connect(m, self.sub.o, wiring.flipped(self.o))
-        return m
-
-
-def run(scores, stall=0.0):
-    """The offsets the hardware gives every pixel, and its local maxima."""
+def run(scores, stall=0.0, *, registered_mask=True):
+    """The offsets the hardware gives every pixel, and the scores it passes on."""
     payloads = frame_payloads([[{"score": int(s)} for s in row] for row in scores])
-    out = run_unit(_Fit(), payloads, len(payloads), stall=stall)
+    unit = SubPixel(LAYOUT, max_width=16, registered_mask=registered_mask)
+    out = run_unit(unit, payloads, len(payloads), stall=stall)
     h, w = scores.shape
-    is_max = np.array([o.value.is_max for o in out]).reshape(h, w)
-    dx = np.array([o.value.dx for o in out]).reshape(h, w)
-    dy = np.array([o.value.dy for o in out]).reshape(h, w)
-    return is_max, dx, dy
+    field = lambda name: np.array([getattr(o.value, name) for o in out]).reshape(h, w)
+    return field("score"), field("dx"), field("dy")
+
+
+def every_pixel(scores):
+    ys, xs = np.indices(scores.shape)
+    dx, dy = model.subpixel_offsets(scores, xs.ravel(), ys.ravel())
+    return dx.reshape(scores.shape), dy.reshape(scores.shape)
 
 
 def frames():
@@ -45,36 +30,44 @@ def frames():
     lo, hi = fx.score_bounds(HarrisConfig())
     yield "extremes", np.array([[lo, lo, lo], [lo, hi, lo], [lo, hi, lo]])
     yield "ties", rng.integers(-2, 3, (6, 9))
-    yield "random", rng.integers(lo, hi, (7, 11), endpoint=True)
-    yield "smooth", (rng.normal(0, 1, (8, 12)).cumsum(0).cumsum(1) * 1e6).astype(np.int64)
-    yield "column", np.array([[1], [3], [3], [2]])
+    yield "random", rng.integers(lo, hi, (9, 11), endpoint=True)
+    yield "smooth", (rng.normal(0, 1, (10, 12)).cumsum(0).cumsum(1) * 1e6).astype(np.int64)
+    yield "column", np.array([[1], [3], [3], [2], [9], [0], [4], [7]])
+    yield "line", np.array([[5, 0, 7, 1, 9, 9, 2, 0, 3]])
     yield "plateau", np.array([[5, 5, 5, 1], [5, 5, 0, 1], [0, 0, 0, 9]])
-    g = np.random.default_rng(1).integers(0, 256, (9, 9)).astype(np.uint8)
+    yield "all negative", np.full((5, 6), lo)
+    g = np.random.default_rng(1).integers(0, 256, (12, 16)).astype(np.uint8)
     yield "photo-like", model.harris_stages(g, HarrisConfig(max_width=16))["score"]
 
 
 @pytest.mark.parametrize("name,scores", list(frames()))
-def test_against_model(name, scores):
-    is_max, dx, dy = run(scores, stall=0.3)
-    want_max = model.local_max(scores)
-    np.testing.assert_array_equal(is_max, want_max)
-    ys, xs = np.nonzero(want_max)
-    want_dx, want_dy = model.subpixel_offsets(scores, xs, ys)
-    np.testing.assert_array_equal(dx[ys, xs], want_dx)
-    np.testing.assert_array_equal(dy[ys, xs], want_dy)
+@pytest.mark.parametrize("registered_mask", [True, False])
+def test_against_model(name, scores, registered_mask):
+    score, dx, dy = run(scores, stall=0.3, registered_mask=registered_mask)
+    np.testing.assert_array_equal(score, scores)
+    want_dx, want_dy = every_pixel(scores)
+    np.testing.assert_array_equal(dx, want_dx)
+    np.testing.assert_array_equal(dy, want_dy)
 
 
-def test_worst_case_differences_and_both_ends_of_the_offset_range():
-    # u = hi − lo is the widest difference the scores allow (it must fit fixedpoint.DIFF);
-    # equal later neighbours put the peak half a pixel away, the largest offset there is.
-    lo, hi = fx.score_bounds(HarrisConfig())
-    assert hi - lo < 2 ** fx.DIFF.width
-    scores = np.array([[lo, lo, lo, lo], [lo, hi, hi, lo], [lo, hi, lo, lo], [lo, lo, lo, lo]])
-    is_max, dx, dy = run(scores)
-    assert is_max[1, 1] and dx[1, 1] == dy[1, 1] == 1 << (fx.SUBPIXEL_BITS - 1)
-    # A barely lower neighbour before and the lowest score after: the peak is just short of
-    # half a pixel back, which rounds to it.
-    scores = np.array([[lo, lo, lo], [hi - 1, hi, lo], [lo, lo, lo]])
-    is_max, dx, dy = run(scores)
-    assert is_max[1, 1] and dx[1, 1] == -(1 << (fx.SUBPIXEL_BITS - 1)) and dy[1, 1] == 0
-    assert dx[1, 1] == model.subpixel_offsets(scores, [1], [1])[0][0]
+def test_worst_case_sums_and_both_ends_of_the_offset_range():
+    # Every score the largest there is: the window's total reaches 144·DET_MAX at its centre,
+    # which must fit fixedpoint.TOTAL, and the moments' 108·DET_MAX fixedpoint.MOMENT.
+    hi = fx.DET_MAX
+    assert 144 * hi < 2 ** fx.TOTAL.width and 108 * hi < 2 ** (fx.MOMENT.width - 1)
+    assert 12 * hi < 2 ** fx.VSUM.width and 9 * hi < 2 ** (fx.VMOMENT.width - 1)
+    scores = np.full((9, 9), hi)
+    score, dx, dy = run(scores)
+    np.testing.assert_array_equal((dx, dy), every_pixel(scores))
+    assert dx[4, 4] == dy[4, 4] == 0
+    # All the weight on one side, each way: the largest moments, and offsets of just under a
+    # pixel, the largest there are.
+    top = (1 << fx.SUBPIXEL_BITS) - 1
+    band = np.zeros((9, 9), np.int64)
+    band[:, 5:] = hi
+    for scores, (x, y), want in [(band, (2, 4), (top, 0)), (band[:, ::-1], (6, 4), (-top, 0)),
+                                 (band.T, (4, 2), (0, top)), (band.T[::-1], (4, 6), (0, -top))]:
+        scores = np.ascontiguousarray(scores)
+        score, dx, dy = run(scores)
+        np.testing.assert_array_equal((dx, dy), every_pixel(scores))
+        assert (dx[y, x], dy[y, x]) == want
