@@ -58,6 +58,7 @@ def test_worst_case_sums_and_both_ends_of_the_offset_range():
     assert 12 * hi < 2 ** fx.VSUM.width and 9 * hi < 2 ** (fx.VMOMENT.width - 1)
     scores = np.full((9, 9), hi)
     score, dx, dy = run(scores)
+    np.testing.assert_array_equal(score, scores)
     np.testing.assert_array_equal((dx, dy), every_pixel(scores))
     assert dx[4, 4] == dy[4, 4] == 0
     # All the weight on one side, each way: the largest moments, and offsets of just under a
@@ -68,6 +69,6 @@ def test_worst_case_sums_and_both_ends_of_the_offset_range():
     for scores, (x, y), want in [(band, (2, 4), (top, 0)), (band[:, ::-1], (6, 4), (-top, 0)),
                                  (band.T, (4, 2), (0, top)), (band.T[::-1], (4, 6), (0, -top))]:
         scores = np.ascontiguousarray(scores)
-        score, dx, dy = run(scores)
+        _, dx, dy = run(scores)
         np.testing.assert_array_equal((dx, dy), every_pixel(scores))
         assert (dx[y, x], dy[y, x]) == want
