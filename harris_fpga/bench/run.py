@@ -128,10 +128,14 @@ def _boards(plan, boards_dir, log):
 def _board_frame_rates(board, log):
     """Frame rates at the board's fmax, from cycles measured on the board's own design.
 
-    The latency, and so the frame period without blanking, depends on the window size, so
-    each video mode that fits is simulated on the configuration the board was built with.
+    The latency, and so the frame period without blanking, depends on the window size and the
+    front-end units, so each video mode that fits is simulated on the configuration the board
+    was built with.
     """
-    config = HarrisConfig(max_width=board["max_width"], gaussian=board["gaussian"])
+    config = HarrisConfig(max_width=board["max_width"], gaussian=board["gaussian"],
+                          cell=board.get("cell"), per_cell=board.get("per_cell", 1),
+                          subpixel=board.get("subpixel", False),
+                          budget_unit=board.get("budget_unit", False))
     sizes = [size for size in VIDEO_MODES if size[0] <= config.max_width]
     log(f"boards: {board['board']}'s design on {len(sizes)} video mode(s)")
     cycles = measure_throughput(sizes, [0.0], cache_dirs={}, log=log, config=config)

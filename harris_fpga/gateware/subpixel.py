@@ -99,11 +99,11 @@ class SubPixel(Stage):
     def latency(self):
         """The line buffers, the weights' register, the column sums, the window, the row sums,
         the magnitudes, two clocks of shift, the divider's operands, one clock per quotient
-        bit and the offsets' register.
+        bit, the rounding and the offsets' register.
         """
         sums = tree_depth(len(_weighted(range(_SIZE), _moment(fx.TAPER))), _PER_CLOCK)
         return (self._lines.latency + PixelManagementUnit.window_latency(_SIZE)
-                + Latency(cycles=1 + 2 * sums + 4 + (_F + 1) + 1))
+                + Latency(cycles=1 + 2 * sums + 4 + (_F + 1) + 2))
 
     def _stage(self, m, prev, fields, name):
         """A registered stage after ``prev`` carrying ``fields`` and the centre pixel."""
@@ -229,12 +229,19 @@ class SubPixel(Stage):
                 m.d.comb += [v.rem[a].eq(Mux(fits, pv.rem[a] - step, pv.rem[a])),
                              v.q[a].eq(pv.q[a] | (fits << bit))]
 
+        # The quotient rounded and limited, then given its sign: a carry chain a clock.
+        prev = s
+        s, v = self._stage(m, prev, {"size": _axis(unsigned(_F)), **signs}, "rounded")
+        pv = prev.payload.value
+        keep_signs(v, pv)
+        for a in _AXES:
+            rounded = (pv.q[a] + 1) >> 1
+            m.d.comb += v.size[a].eq(Mux(pv.big[a] | rounded[_F], (1 << _F) - 1, rounded))
+
         out = register(m, s, self.o)
         pv = s.payload.value
         m.d.comb += [out.score.eq(pv.centre.score), out.taps.eq(pv.centre.taps)]
         for a in _AXES:
-            rounded = (pv.q[a] + 1) >> 1
-            size = Mux(pv.big[a] | rounded[_F], (1 << _F) - 1, rounded)
             m.d.comb += getattr(out, f"d{a}").eq(
-                Mux(pv.nz[a], Mux(pv.neg[a], -size, size), 0))
+                Mux(pv.nz[a], Mux(pv.neg[a], -pv.size[a], pv.size[a]), 0))
         return m
