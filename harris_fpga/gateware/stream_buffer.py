@@ -41,6 +41,11 @@ class StreamBuffer(Stage):
         flush (the detector, whose frame gate holds a frame back until the last has left)
         builds it ungated: the ready is then the pipeline's, a wire, and the gate is off the
         pipeline's enable path (docs/timing.md).
+    registered_write : bool
+        Whether each column is written back from the output register, a clock after it is
+        read, rather than from the read and its forwarding: for a buffer wide enough to span
+        many block RAMs, whose read data would otherwise cross the device into another's
+        write port through logic.
 
     Attributes
     ----------
@@ -52,7 +57,8 @@ class StreamBuffer(Stage):
         image read as zero and have ``row_ok`` clear.
     """
 
-    def __init__(self, shape, *, rows, max_width, lag=None, line_memory=LineMemory, gated=True):
+    def __init__(self, shape, *, rows, max_width, lag=None, line_memory=LineMemory, gated=True,
+                 registered_write=False):
         check_shape(shape)
         if not isinstance(rows, int):
             raise TypeError(f"Row count must be an integer, not {rows!r}")
@@ -69,7 +75,10 @@ class StreamBuffer(Stage):
             raise ValueError(f"Maximum width must be a positive integer, not {max_width!r}")
         if not isinstance(gated, bool):
             raise TypeError(f"Gated must be a bool, not {gated!r}")
+        if not isinstance(registered_write, bool):
+            raise TypeError(f"Registered write must be a bool, not {registered_write!r}")
         self._gated = gated
+        self._registered_write = registered_write
         self._shape = shape
         self._rows = rows
         self._lag = lag
@@ -103,6 +112,11 @@ class StreamBuffer(Stage):
         return self._gated
 
     @property
+    def registered_write(self):
+        """Whether columns are written back from the output register."""
+        return self._registered_write
+
+    @property
     def latency(self):
         """``lag`` lines, then the entry register, the memory's read and the output register."""
         return Latency(lines=self._lag, cycles=self._lines.latency + 2)
@@ -117,7 +131,9 @@ class StreamBuffer(Stage):
         # pixel) is taken from that pixel's write instead of the memory. The pixel just ahead
         # is in the output register, whose column less its oldest row is what it wrote: rows
         # zeroed there lie outside the frame for the pixel behind too. Pixels further ahead
-        # keep their writes for as many clocks as the read takes.
+        # keep their writes for as many clocks as the read takes. With `registered_write` a
+        # pixel writes that register's column when it leaves it, a clock later, so one pixel
+        # more ahead may have a write the read missed.
         #
         # A column belongs to the pixel `lag` lines above the input, so nothing comes out for
         # the first `lag` lines of a frame; after the frame's last pixel the buffer makes up
@@ -176,7 +192,8 @@ class StreamBuffer(Stage):
         col = self.o.payload.value.col
         m.d.comb += [just_ahead.live.eq(out_live), just_ahead.x.eq(out_x),
                      just_ahead.word.eq(Cat(*(col[k] for k in range(1, n))))]
-        ahead = [just_ahead] + [Signal(written, name=f"ahead{d}") for d in range(2, lat + 1)]
+        reach = lat + 1 if self._registered_write else lat   # pixels whose writes a read misses
+        ahead = [just_ahead] + [Signal(written, name=f"ahead{d}") for d in range(2, reach + 1)]
         here = items[lat]
 
         # The column read for the pixel at `here`, or a newer one from a pixel ahead. Whether
@@ -190,16 +207,18 @@ class StreamBuffer(Stage):
         for d in reversed(range(len(ahead))):    # the nearest pixel ahead wins
             latest = Mux(matches[d], ahead[d].word, latest)
         m.d.comb += column.eq(latest)
-        m.d.comb += [
-            lines.r_addr.eq(items[0].x), lines.en.eq(advance),
-            lines.w_addr.eq(here.x), lines.w_data.eq(Cat(*(column[k] for k in range(1, n - 1)),
-                                                         here.new)),
-            lines.we.eq(advance & here.live),
-        ]
+        m.d.comb += [lines.r_addr.eq(items[0].x), lines.en.eq(advance)]
+        if self._registered_write:
+            m.d.comb += [lines.w_addr.eq(out_x), lines.w_data.eq(just_ahead.word),
+                         lines.we.eq(advance & out_live)]
+        else:
+            m.d.comb += [lines.w_addr.eq(here.x),
+                         lines.w_data.eq(Cat(*(column[k] for k in range(1, n - 1)), here.new)),
+                         lines.we.eq(advance & here.live)]
         with m.If(advance):
             m.d.sync += items[0].eq(entry)
             m.d.sync += [items[j].eq(items[j - 1]) for j in range(1, lat + 1)]
-            m.d.sync += [ahead[d].eq(ahead[d - 1]) for d in range(1, lat)]
+            m.d.sync += [ahead[d].eq(ahead[d - 1]) for d in range(1, reach)]
             m.d.sync += matches.eq(Cat(*(prior.live & (prior.x == items[lat - 1].x)
                                          for prior in coming)))
 

@@ -84,8 +84,11 @@ class SubPixel(Stage):
             raise TypeError(f"Registered mask must be a bool, not {registered_mask!r}")
         self._input_layout = input_layout
         self._registered_mask = registered_mask
+        # Six lines of scores span many block RAMs: their columns are written back from a
+        # register (a 150 MHz ULX3S build stopped on a read crossing the device through the
+        # forwarding into another block's write, 7.5 ns, 5.9 ns of it routing).
         self._lines = StreamBuffer(input_layout, rows=_SIZE, max_width=max_width,
-                                   line_memory=line_memory, gated=gated)
+                                   line_memory=line_memory, gated=gated, registered_write=True)
         self._taps = input_layout["taps"].shape
         super().__init__(input_layout, data.StructLayout({
             "score": fx.SCORE, "dx": fx.OFFSET, "dy": fx.OFFSET, "taps": self._taps}))

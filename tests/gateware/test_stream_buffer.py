@@ -23,9 +23,11 @@ def expected_columns(img, rows, lag=None):
             for y in range(h) for x in range(w)]
 
 
-def run_frames(frames, rows, max_width, stall=0.0, seed=0, latency=1, lag=None, gated=True):
+def run_frames(frames, rows, max_width, stall=0.0, seed=0, latency=1, lag=None, gated=True,
+               registered_write=False):
     dut = StreamBuffer(unsigned(8), rows=rows, max_width=max_width, lag=lag,
-                       line_memory=partial(LineMemory, latency=latency), gated=gated)
+                       line_memory=partial(LineMemory, latency=latency), gated=gated,
+                       registered_write=registered_write)
     payloads = [p for f in frames for p in frame_payloads(f.tolist())]
     if gated:
         return run_unit(dut, payloads, len(payloads), stall=stall, seed=seed)
@@ -52,33 +54,39 @@ def check(out, frames, rows, lag=None):
         assert (got.eol, got.eof) == (mark["eol"], mark["eof"])
 
 
+@pytest.mark.parametrize("registered_write", [False, True])
 @pytest.mark.parametrize("rows", [3, 5, 7])
-def test_random_frame(rows):
+def test_random_frame(rows, registered_write):
     img = np.random.default_rng(rows).integers(0, 256, (6, 8))
-    check(run_frames([img], rows, 8), [img], rows)
+    check(run_frames([img], rows, 8, registered_write=registered_write), [img], rows)
 
 
+@pytest.mark.parametrize("registered_write", [False, True])
 @pytest.mark.parametrize("shape", [(1, 1), (1, 6), (5, 1), (2, 8)])
-def test_lower_and_upper_sizes(shape):
+def test_lower_and_upper_sizes(shape, registered_write):
     # A single pixel, one line, one column, and a full-width frame shorter than the window.
     img = np.full(shape, 255)
-    check(run_frames([img], 5, 8), [img], 5)
+    check(run_frames([img], 5, 8, registered_write=registered_write), [img], 5)
 
 
+@pytest.mark.parametrize("registered_write", [False, True])
 @pytest.mark.parametrize("latency", [1, 2, 3])
-def test_frames_of_different_sizes_back_to_back_with_stalls(latency):
+def test_frames_of_different_sizes_back_to_back_with_stalls(latency, registered_write):
     # Lines of 1 and 2 pixels: a column is read again before its rewrite has reached the
     # memory.
     rng = np.random.default_rng(7)
     frames = [rng.integers(0, 256, (4, 8)), rng.integers(0, 256, (7, 3)), np.zeros((2, 5), int),
               rng.integers(0, 256, (6, 1)), rng.integers(0, 256, (5, 2))]
-    check(run_frames(frames, 5, 8, stall=0.4, seed=3, latency=latency), frames, 5)
+    check(run_frames(frames, 5, 8, stall=0.4, seed=3, latency=latency,
+                     registered_write=registered_write), frames, 5)
 
 
-def test_ungated_frames_one_at_a_time_with_stalls():
+@pytest.mark.parametrize("registered_write", [False, True])
+def test_ungated_frames_one_at_a_time_with_stalls(registered_write):
     rng = np.random.default_rng(8)
     frames = [rng.integers(0, 256, (4, 8)), rng.integers(0, 256, (3, 1)), np.full((5, 6), 255)]
-    check(run_frames(frames, 5, 8, stall=0.3, seed=2, gated=False), frames, 5)
+    check(run_frames(frames, 5, 8, stall=0.3, seed=2, gated=False,
+                     registered_write=registered_write), frames, 5)
 
 
 def test_latency():
@@ -131,6 +139,11 @@ def test_init_wrong_max_width(max_width, error, message):
 def test_init_wrong_gated():
     with pytest.raises(TypeError, match="Gated must be a bool, not 0"):
         StreamBuffer(unsigned(8), rows=3, max_width=4, gated=0)
+
+
+def test_init_wrong_registered_write():
+    with pytest.raises(TypeError, match="Registered write must be a bool, not 1"):
+        StreamBuffer(unsigned(8), rows=3, max_width=4, registered_write=1)
 
 
 def test_properties():
