@@ -94,7 +94,7 @@ PROOFS = [
            LINES, depth=20, live_depth=24),
     *stage("stream buffer (5 rows)", lambda: StreamBuffer(_BIT, rows=5, max_width=3),
            LINES, depth=20, live_depth=30),
-    *stage("stream buffer (3 rows, registered write)",
+    *stage("stream buffer (registered write)",
            lambda: StreamBuffer(_BIT, rows=3, max_width=3, registered_write=True),
            LINES, depth=20, live_depth=24),
     *stage("PMU (3 columns)", lambda: PixelManagementUnit(_BIT, cols=3), SMALL,
