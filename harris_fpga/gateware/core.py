@@ -168,6 +168,12 @@ class HarrisDetector(wiring.Component):
                                                    multiplier=self._multiplier)
         last = harris
         if cfg.subpixel:
+            # The sub-pixel unit's line buffers spread the pipeline over more of the device:
+            # a skid buffer before it gives the stages up to the Harris stage a ready of their
+            # own, a flip-flop like the tail's, so that neither enable crosses the whole
+            # design (a 150 MHz ULX3S build stopped on the tail's ready, routed 4.5 ns across
+            # the device into the Gaussian's registers).
+            units["harris_skid"] = SkidBuffer(framed(harris.output_layout))
             units["subpixel"] = last = SubPixel(harris.output_layout, max_width=cfg.max_width,
                                                 line_memory=self._line_memory, gated=False,
                                                 registered_mask=self._registered_mask)
