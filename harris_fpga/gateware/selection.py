@@ -1,6 +1,6 @@
 """Grid-bucketed selection: each cell of the frame keeps its strongest corners."""
 
-from amaranth.hdl import Cat, Const, Module, Mux, Signal, unsigned
+from amaranth.hdl import Cat, Const, Module, Mux, Signal, Value, unsigned
 from amaranth.lib import data, stream, wiring
 from amaranth.lib.wiring import In, Out
 
@@ -259,19 +259,24 @@ class GridSelection(wiring.Component):
         # When the word comes out, the corner 2 ahead is merging, the one 3 ahead writing and
         # the others in the history; whether each is of the same cell is worked out a clock
         # before, into `same`.
+        # The choice among them and the two banks' reads is made a clock before too, one-hot,
+        # so that the word is an AND-OR of registered selects, two logic levels (a priority
+        # chain of multiplexers took three, from the fill's bank bit across the device into
+        # `old`, 7.5 ns in a 150 MHz ULX3S build).
         ahead = [f[lat + 1], fm, fw, *hist]
-        words = [merged, fw_word, *hist_word]
-        same = Signal(len(ahead))
+        words = [merged, fw_word, *hist_word, reads[0][:word.size], reads[1][:word.size]]
+        use = Signal(len(words))
         here = f[lat - 1]
+        same = [other.valid & other.cand & (other.bank == here.bank) & (other.col == here.col)
+                for other in ahead]
         with m.If(advance):
-            for d, other in enumerate(ahead):
-                m.d.sync += same[d].eq(other.valid & other.cand & (other.bank == here.bank)
-                                       & (other.col == here.col))
-        read_word = word_signal("read_word")
-        m.d.comb += read_word.eq(Mux(f[lat].bank, reads[1], reads[0])[:word.size])
-        forwarded = read_word
-        for d in reversed(range(len(ahead))):
-            forwarded = Mux(same[d], words[d], forwarded)
+            for d in range(len(ahead)):
+                m.d.sync += use[d].eq(same[d] & ~Cat(*same[:d]).any())
+            m.d.sync += [use[-2].eq(~Cat(*same).any() & ~here.bank),
+                         use[-1].eq(~Cat(*same).any() & here.bank)]
+        forwarded = 0
+        for d, candidate in enumerate(words):
+            forwarded = forwarded | Mux(use[d], Value.cast(candidate), 0)
         with m.If(advance):
             m.d.sync += [old.eq(forwarded), fm_old.eq(old), fw_word.eq(merged),
                          fw_write.eq(fm.valid & fm.cand & fm_gt[k_max - 1])]
