@@ -42,8 +42,11 @@ DEFAULTS = dict(max_width=1920, gaussian=5, clock_mhz=150.0, baud=3_000_000, see
 #: How this board builds the detector: Yosys maps neither a multiplier's registers nor a block
 #: RAM's output register into the ECP5's blocks, so the multipliers and line memories are
 #: instantiated with them; the windows' zeroing is logic after their registers, since an ECP5
-#: flip-flop's synchronous reset overrides its enable (`PixelManagementUnit`).
-DETECTOR = dict(multiplier=ECP5Multiplier, line_memory=ECP5LineMemory, registered_mask=False)
+#: flip-flop's synchronous reset overrides its enable (`PixelManagementUnit`); and the line
+#: buffers write their columns back from registers, since their block RAMs lie across the
+#: device (`StreamBuffer`).
+DETECTOR = dict(multiplier=ECP5Multiplier, line_memory=ECP5LineMemory, registered_mask=False,
+                registered_write=True)
 
 #: synth_ecp5 as it comes: it maps the memories that remain (the receive buffer) and the
 #: logic; the DSP blocks and line memories are already instances.

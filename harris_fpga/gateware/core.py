@@ -55,6 +55,10 @@ class HarrisDetector(wiring.Component):
         Whether the windows' zeroing outside the line is registered with their items (the
         default) or logic after them (see :class:`~.pmu.PixelManagementUnit`); the corners
         are the same.
+    registered_write : bool
+        Whether the line buffers write their columns back from registers (see
+        :class:`~.stream_buffer.StreamBuffer`; the sub-pixel unit's always do); the corners
+        are the same.
 
     Attributes
     ----------
@@ -73,7 +77,8 @@ class HarrisDetector(wiring.Component):
     """
 
     def __init__(self, config=HarrisConfig(), *, taps=False, dsp_multipliers=None,
-                 multiplier=PipelinedMultiplier, line_memory=LineMemory, registered_mask=True):
+                 multiplier=PipelinedMultiplier, line_memory=LineMemory, registered_mask=True,
+                 registered_write=False):
         if not isinstance(config, HarrisConfig):
             raise TypeError(f"Configuration must be a HarrisConfig, not {config!r}")
         if not isinstance(taps, bool):
@@ -96,6 +101,9 @@ class HarrisDetector(wiring.Component):
         if not isinstance(registered_mask, bool):
             raise TypeError(f"Registered mask must be a bool, not {registered_mask!r}")
         self._registered_mask = registered_mask
+        if not isinstance(registered_write, bool):
+            raise TypeError(f"Registered write must be a bool, not {registered_write!r}")
+        self._registered_write = registered_write
         self._lut_squares = 0 if dsp_multipliers is None else max(0, total - dsp_multipliers)
         self._multiplier = multiplier
         self._line_memory = line_memory
@@ -155,7 +163,8 @@ class HarrisDetector(wiring.Component):
         # The frame gate (see elaborate) offers no pixel while a frame is in the pipeline, so the
         # line buffers' inputs need not wait for their flushes.
         units["stream_buffer"] = StreamBuffer(fx.GRAY, rows=rows + 2, max_width=cfg.max_width,
-                                              line_memory=self._line_memory, gated=False)
+                                              line_memory=self._line_memory, gated=False,
+                                              registered_write=self._registered_write)
         units["pmu"] = PixelManagementUnit(column_layout(fx.GRAY, rows + 2), cols=3,
                                            registered_mask=self._registered_mask)
         units["xy_gradient"] = grad = XYGradient(rows=rows, taps=taps)
@@ -178,7 +187,8 @@ class HarrisDetector(wiring.Component):
                                                 line_memory=self._line_memory, gated=False,
                                                 registered_mask=self._registered_mask)
         units["nms"] = last = NonMaxSuppression(last.output_layout, max_width=cfg.max_width,
-                                                line_memory=self._line_memory, gated=False)
+                                                line_memory=self._line_memory, gated=False,
+                                                registered_write=self._registered_write)
         units["threshold"] = thr = ThresholdingUnit(last.output_layout)
         # The pipeline's ready, which every stage's registers are enabled by, is one
         # flip-flop: the ready of a skid buffer after the thresholding unit. A ready worked

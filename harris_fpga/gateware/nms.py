@@ -42,9 +42,9 @@ class NonMaxSuppression(Stage):
     max_width : int
     line_memory : callable
         Makes the buffers' lines (see :class:`~.stream_buffer.StreamBuffer`).
-    gated : bool
-        Whether the input waits while its line buffer flushes (see
-        :class:`~.stream_buffer.StreamBuffer`).
+    gated, registered_write : bool
+        Whether the input waits while its line buffer flushes, and whether the buffer writes
+        its columns back from a register (see :class:`~.stream_buffer.StreamBuffer`).
 
     Attributes
     ----------
@@ -52,7 +52,8 @@ class NonMaxSuppression(Stage):
     o : Out(stream.Signature(framed({score: s32, is_max: 1, …, taps})))
     """
 
-    def __init__(self, input_layout, *, max_width, line_memory=LineMemory, gated=True):
+    def __init__(self, input_layout, *, max_width, line_memory=LineMemory, gated=True,
+                 registered_write=False):
         check_layout(input_layout, {"score": fx.SCORE, "taps": None})
         if not isinstance(max_width, int):
             raise TypeError(f"Maximum width must be an integer, not {max_width!r}")
@@ -65,7 +66,8 @@ class NonMaxSuppression(Stage):
         self._passed = {name: input_layout[name].shape for name, _ in input_layout
                         if name not in ("score", "taps")}
         self._lines = StreamBuffer(input_layout, rows=2, lag=1, max_width=max_width,
-                                   line_memory=line_memory, gated=gated)
+                                   line_memory=line_memory, gated=gated,
+                                   registered_write=registered_write)
         # Each pixel's answers for the row below.
         self._answers = line_memory(unsigned(len(_DOWN)), max_width)
         self._compared_layout = data.StructLayout({

@@ -209,8 +209,10 @@ class StreamBuffer(Stage):
         m.d.comb += column.eq(latest)
         m.d.comb += [lines.r_addr.eq(items[0].x), lines.en.eq(advance)]
         if self._registered_write:
+            # The write repeats while the output register waits, with the same column: its
+            # enable is then a flip-flop, off the pipeline's ready.
             m.d.comb += [lines.w_addr.eq(out_x), lines.w_data.eq(just_ahead.word),
-                         lines.we.eq(advance & out_live)]
+                         lines.we.eq(out_live)]
         else:
             m.d.comb += [lines.w_addr.eq(here.x),
                          lines.w_data.eq(Cat(*(column[k] for k in range(1, n - 1)), here.new)),

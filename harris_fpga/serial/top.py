@@ -56,9 +56,9 @@ class SerialDetector(wiring.Component):
         with zeros, finished and reported with :data:`~harris_fpga.wire.STATUS_TIMEOUT`.
     dsp_multipliers : int or None
         Passed to the detector: how many of its multipliers may land on DSP blocks.
-    multiplier, line_memory, registered_mask
-        Passed to the detector: the board's own multiplier and line memory, if any, and where
-        its windows' zeroing goes.
+    multiplier, line_memory, registered_mask, registered_write
+        Passed to the detector: the board's own multiplier and line memory, if any, where its
+        windows' zeroing goes and where its line buffers write from.
     rx_buffer : type
         The receive buffer's FIFO class: :class:`~amaranth.lib.fifo.SyncFIFOBuffered` (block
         RAM, the default) or one of its interface whose storage is no block RAM (distributed
@@ -81,7 +81,8 @@ class SerialDetector(wiring.Component):
 
     def __init__(self, *, config, clk_freq, baud, rx_depth=256, idle_timeout=0.1,
                  dsp_multipliers=None, multiplier=PipelinedMultiplier, line_memory=LineMemory,
-                 rx_buffer=SyncFIFOBuffered, registered_mask=True):
+                 rx_buffer=SyncFIFOBuffered, registered_mask=True,
+                 registered_write=False):
         if not isinstance(config, HarrisConfig):
             raise TypeError(f"Configuration must be a HarrisConfig, not {config!r}")
         if not isinstance(rx_depth, int):
@@ -97,7 +98,8 @@ class SerialDetector(wiring.Component):
         self._config = config
         self._detector = HarrisDetector(config, dsp_multipliers=dsp_multipliers,
                                         multiplier=multiplier, line_memory=line_memory,
-                                        registered_mask=registered_mask)
+                                        registered_mask=registered_mask,
+                                        registered_write=registered_write)
         self._rx_buffer = rx_buffer
         self._rx = UARTReceiver(clk_freq=clk_freq, baud=baud)
         self._tx = UARTTransmitter(clk_freq=clk_freq, baud=baud)
