@@ -117,17 +117,23 @@ def test_squares_from_logic_are_bit_exact(config, budget):
 
 
 @pytest.mark.parametrize("config", CONFIGS, ids=["g5", "g3"])
-def test_window_mask_after_the_registers_is_bit_exact(config):
-    # The ULX3S build zeroes the windows outside the line after their registers.
-    gray = crop("camera", 12, 20)
-    result = run_pysim_frames([(gray, config)], config, stall=0.2, seed=3,
-                              registered_mask=False)[0]
-    assert_bit_exact(result, gray, config)
+def test_window_mask_after_the_registers_and_registered_writes_are_bit_exact(config):
+    # The ULX3S build zeroes the windows outside the line after their registers, and its line
+    # buffers write from registers; lines of 1 to 3 pixels reread a column before its write.
+    for gray in (crop("camera", 12, 20), crop("coffee", 3, 9), crop("coffee", 1, 6)):
+        result = run_pysim_frames([(gray, config)], config, stall=0.2, seed=3,
+                                  registered_mask=False, registered_write=True)[0]
+        assert_bit_exact(result, gray, config)
 
 
 def test_init_wrong_registered_mask():
     with pytest.raises(TypeError, match="Registered mask must be a bool, not 'no'"):
         HarrisDetector(CONFIGS[1], registered_mask="no")
+
+
+def test_init_wrong_registered_write():
+    with pytest.raises(TypeError, match="Registered write must be a bool, not 'no'"):
+        HarrisDetector(CONFIGS[1], registered_write="no")
 
 
 def test_init_wrong_config():
@@ -237,6 +243,15 @@ def test_front_end_on_photo_crops_is_bit_exact(name, gaussian):
 def test_front_end_under_stalls():
     gray = crop("camera", 16, 24)
     assert_front_exact([(gray, FRONT), (gray, FRONT.at(budget=7))], stall=0.4, seed=3)
+
+
+def test_front_end_as_the_ulx3s_builds_it_under_stalls():
+    # Windows zeroed after their registers, line buffers writing from registers; a 2-pixel-wide
+    # frame rereads each column before its write.
+    config = replace(FRONT, gaussian=5)
+    frames = [(crop("camera", 16, 24), config), (crop("coffee", 2, 12), config.at(budget=3))]
+    assert_front_exact(frames, config=config, stall=0.3, seed=5, registered_mask=False,
+                       registered_write=True)
 
 
 @pytest.mark.parametrize("name", list(extremes(2, 2)))
