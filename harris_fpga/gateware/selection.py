@@ -259,21 +259,25 @@ class GridSelection(wiring.Component):
         # When the word comes out, the corner 2 ahead is merging, the one 3 ahead writing and
         # the others in the history; whether each is of the same cell is worked out a clock
         # before, into `same`.
-        # The choice among them and the two banks' reads is made a clock before too, one-hot,
-        # so that the word is an AND-OR of registered selects, two logic levels (a priority
-        # chain of multiplexers took three, from the fill's bank bit across the device into
-        # `old`, 7.5 ns in a 150 MHz ULX3S build).
+        # The choice among them and the two banks' reads is one-hot, registered, so that the
+        # word is an AND-OR of flip-flops, two logic levels (a priority chain of multiplexers
+        # took three, from the fill's bank bit across the device into `old`, 7.5 ns in a
+        # 150 MHz ULX3S build); the comparisons are made a clock before that, with the pixels
+        # one place behind (the fill moves in step), and the priority from them (both in one
+        # clock took 7.1 ns).
         ahead = [f[lat + 1], fm, fw, *hist]
         words = [merged, fw_word, *hist_word, reads[0][:word.size], reads[1][:word.size]]
         use = Signal(len(words))
+        same = Signal(len(ahead))
         here = f[lat - 1]
-        same = [other.valid & other.cand & (other.bank == here.bank) & (other.col == here.col)
-                for other in ahead]
+        early = f[lat - 2]
         with m.If(advance):
-            for d in range(len(ahead)):
-                m.d.sync += use[d].eq(same[d] & ~Cat(*same[:d]).any())
-            m.d.sync += [use[-2].eq(~Cat(*same).any() & ~here.bank),
-                         use[-1].eq(~Cat(*same).any() & here.bank)]
+            for d, other in enumerate([f[lat], *ahead[:-1]]):
+                m.d.sync += same[d].eq(other.valid & other.cand & (other.bank == early.bank)
+                                       & (other.col == early.col))
+            m.d.sync += [use[d].eq(same[d] & ~same[:d].any()) for d in range(len(ahead))]
+            m.d.sync += [use[-2].eq(~same.any() & ~here.bank),
+                         use[-1].eq(~same.any() & here.bank)]
         forwarded = 0
         for d, candidate in enumerate(words):
             forwarded = forwarded | Mux(use[d], Value.cast(candidate), 0)
