@@ -100,13 +100,13 @@ class SubPixel(Stage):
 
     @property
     def latency(self):
-        """The line buffers, the weights' register, the column sums, the window, the row sums,
-        the magnitudes, two clocks of shift, the divider's operands, one clock per quotient
-        bit, the rounding and the offsets' register.
+        """The line buffers, the weights' register, the column sums, the window and its
+        register, the row sums, the magnitudes, two clocks of shift, the divider's operands,
+        one clock per quotient bit, the rounding and the offsets' register.
         """
         sums = tree_depth(len(_weighted(range(_SIZE), _moment(fx.TAPER))), _PER_CLOCK)
         return (self._lines.latency + PixelManagementUnit.window_latency(_SIZE)
-                + Latency(cycles=1 + 2 * sums + 4 + (_F + 1) + 2))
+                + Latency(cycles=2 + 2 * sums + 4 + (_F + 1) + 2))
 
     def _stage(self, m, prev, fields, name):
         """A registered stage after ``prev`` carrying ``fields`` and the centre pixel."""
@@ -146,15 +146,24 @@ class SubPixel(Stage):
         m.submodules.pmu = pmu = PixelManagementUnit(vsum_layout, cols=_SIZE,
                                                      registered_mask=self._registered_mask)
         wiring.connect(m, vsum, pmu.i)
-        win = pmu.o.payload.value.win
+        # The window, zeroed outside the line (in the unit's registers, or by logic after
+        # them), is registered before it is summed (the zeroing and an adder in one clock
+        # stopped a 150 MHz ULX3S build, 7.1 ns).
+        column = data.StructLayout({"v0": fx.VSUM, "v1": fx.VMOMENT})
+        w, window = stage(m, pmu.o, data.StructLayout({
+            "win": data.ArrayLayout(column, _SIZE), "centre": centre_layout}), name="window")
+        m.d.comb += w.centre.eq(pmu.o.payload.value.win[_R].centre)
+        for j, c in enumerate(pmu.o.payload.value.win):
+            m.d.comb += [w.win[j].v0.eq(c.v0), w.win[j].v1.eq(c.v1)]
+        win = window.payload.value.win
         sums_layout = data.StructLayout({"t": fx.TOTAL, "m": _axis(fx.MOMENT),
                                          "centre": centre_layout})
         sums = datapath(framed_stream(sums_layout).create(path=("sums",)))
         v0s, v1s = [c.v0 for c in win], [c.v1 for c in win]
-        sum_stages(m, pmu.o, {"t": (_weighted(v0s, fx.TAPER), fx.TOTAL),
+        sum_stages(m, window, {"t": (_weighted(v0s, fx.TAPER), fx.TOTAL),
                               "mx": (_weighted(v0s, _moment(fx.TAPER)), fx.MOMENT),
                               "my": (_weighted(v1s, fx.TAPER), fx.MOMENT)},
-                   (win[_R].centre, centre_layout), name="horizontal",
+                   (window.payload.value.centre, centre_layout), name="horizontal",
                    into=(sums, lambda out, s, centre: [
                        out.t.eq(s["t"]), out.m.x.eq(s["mx"]), out.m.y.eq(s["my"]),
                        out.centre.eq(centre)]),
