@@ -30,6 +30,12 @@ class PixelManagementUnit(Stage):
     zero_outside : bool
         Whether columns outside the line read as zero (a consumer that only looks at
         ``col_ok`` saves the logic).
+    registered_flush : bool
+        Whether "an end of frame is right of the centre and the newest item ends a line",
+        from which the unit decides to shift on its own, is kept in a flip-flop, so that the
+        shift's enable is a gate of flip-flops (for a wide window, whose enable reaches many
+        of them; a 150 MHz ULX3S build stopped on the sub-pixel unit's, decoded from the
+        items' flags, 7.4 ns).
     registered_mask : bool
         Whether those columns are zeroed into registers as the items shift, so that the
         window's consumers read flip-flops (the iCE40, where Yosys folds the zeroing into
@@ -46,7 +52,8 @@ class PixelManagementUnit(Stage):
         ``col_ok`` clear (and read as zero, with ``zero_outside``).
     """
 
-    def __init__(self, shape, *, cols, zero_outside=True, registered_mask=True):
+    def __init__(self, shape, *, cols, zero_outside=True, registered_mask=True,
+                 registered_flush=False):
         check_shape(shape)
         if not isinstance(cols, int):
             raise TypeError(f"Column count must be an integer, not {cols!r}")
@@ -56,6 +63,9 @@ class PixelManagementUnit(Stage):
             raise TypeError(f"Zeroing outside the line must be a bool, not {zero_outside!r}")
         if not isinstance(registered_mask, bool):
             raise TypeError(f"Registered mask must be a bool, not {registered_mask!r}")
+        if not isinstance(registered_flush, bool):
+            raise TypeError(f"Registered flush must be a bool, not {registered_flush!r}")
+        self._registered_flush = registered_flush
         self._shape = shape
         self._cols = cols
         self._zero_outside = zero_outside
@@ -112,8 +122,15 @@ class PixelManagementUnit(Stage):
         item = data.StructLayout({"value": self._shape, "live": 1, "eol": 1, "eof": 1})
         regs = [Signal(item, name=f"item{j}", init={"eol": 1}) for j in range(n)]
         flushing = Signal()
-        m.d.comb += flushing.eq(Cat(*(e.eof for e in regs[r + 1:])).any() & regs[-1].eol
-                                & ~self.i.valid)
+
+        def ends(items):
+            return Cat(*(e.eof for e in items[r + 1:])).any() & items[-1].eol
+
+        if self._registered_flush:
+            ended = Signal()                     # ends(regs), following the shift register
+            m.d.comb += flushing.eq(ended & ~self.i.valid)
+        else:
+            m.d.comb += flushing.eq(ends(regs) & ~self.i.valid)
 
         advance = self.o.ready                   # in step with the pipeline (stream.register)
         step = Signal()
@@ -156,6 +173,8 @@ class PixelManagementUnit(Stage):
             m.d.sync += self.o.valid.eq(step & nxt[r].live)
         with m.If(step):
             m.d.sync += [regs[j].eq(nxt[j]) for j in range(n)]
+            if self._registered_flush:
+                m.d.sync += ended.eq(ends(nxt))
             if self._zero_outside and self._registered_mask:
                 for j in range(r):
                     m.d.sync += regs[j].value.eq(Mux(crossed(nxt, j), 0, nxt[j].value))

@@ -144,7 +144,8 @@ class SubPixel(Stage):
 
         # Across the window of column sums, zeroed outside the line: t, mx and my.
         m.submodules.pmu = pmu = PixelManagementUnit(vsum_layout, cols=_SIZE,
-                                                     registered_mask=self._registered_mask)
+                                                     registered_mask=self._registered_mask,
+                                                     registered_flush=True)
         wiring.connect(m, vsum, pmu.i)
         # The window, zeroed outside the line (in the unit's registers, or by logic after
         # them), is registered before it is summed (the zeroing and an adder in one clock

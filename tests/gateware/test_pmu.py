@@ -15,14 +15,16 @@ def expected_windows(img, cols):
             for y in range(h) for x in range(w)]
 
 
-@pytest.fixture(params=[True, False], ids=["registered_mask", "mask_after"])
-def registered_mask(request):
-    """Both places of the zeroing give the same windows."""
+@pytest.fixture(params=[dict(registered_mask=True), dict(registered_mask=False),
+                        dict(registered_mask=False, registered_flush=True)],
+                ids=["registered_mask", "mask_after", "registered_flush"])
+def options(request):
+    """Both places of the zeroing, and the flush flag in a flip-flop, give the same windows."""
     return request.param
 
 
-def run_and_check(frames, cols, registered_mask, stall=0.0, seed=0):
-    dut = PixelManagementUnit(unsigned(8), cols=cols, registered_mask=registered_mask)
+def run_and_check(frames, cols, options, stall=0.0, seed=0):
+    dut = PixelManagementUnit(unsigned(8), cols=cols, **options)
     payloads = [p for f in frames for p in frame_payloads(f.tolist())]
     out = run_unit(dut, payloads, len(payloads), stall=stall, seed=seed)
     want = [wv for f in frames for wv in expected_windows(f, cols)]
@@ -33,30 +35,30 @@ def run_and_check(frames, cols, registered_mask, stall=0.0, seed=0):
         assert (got.eol, got.eof) == (mark["eol"], mark["eof"])
 
 
-@pytest.mark.parametrize("cols", [3, 5])
-def test_random_frame(cols, registered_mask):
-    run_and_check([np.random.default_rng(cols).integers(0, 256, (4, 9))], cols, registered_mask)
+@pytest.mark.parametrize("cols", [3, 5, 7])
+def test_random_frame(cols, options):
+    run_and_check([np.random.default_rng(cols).integers(0, 256, (4, 9))], cols, options)
 
 
 @pytest.mark.parametrize("shape", [(1, 1), (3, 1), (1, 2), (2, 3)])
-def test_lines_narrower_than_the_window(shape, registered_mask):
-    run_and_check([np.arange(1, 1 + shape[0] * shape[1]).reshape(shape)], 5, registered_mask)
+def test_lines_narrower_than_the_window(shape, options):
+    run_and_check([np.arange(1, 1 + shape[0] * shape[1]).reshape(shape)], 5, options)
 
 
-def test_frames_back_to_back_with_stalls(registered_mask):
+def test_frames_back_to_back_with_stalls(options):
     rng = np.random.default_rng(1)
     run_and_check([rng.integers(0, 256, (3, 6)), rng.integers(0, 256, (4, 2))], 5,
-                  registered_mask, stall=0.5, seed=9)
+                  options, stall=0.5, seed=9)
 
 
 @pytest.mark.parametrize("stall", [0.0, 0.5])
 @pytest.mark.parametrize("cols", [3, 5])
-def test_next_frame_brings_out_the_last_windows(cols, stall, registered_mask):
+def test_next_frame_brings_out_the_last_windows(cols, stall, options):
     # Frames that follow at once take the flush's place, 1-pixel frames included: several ends
     # of frame can be right of the centre at a time.
     rng = np.random.default_rng(cols)
     shapes = [(1, 1), (1, 1), (2, 3), (1, 1), (1, 2), (3, 1)]
-    run_and_check([rng.integers(0, 256, s) for s in shapes], cols, registered_mask, stall=stall,
+    run_and_check([rng.integers(0, 256, s) for s in shapes], cols, options, stall=stall,
                   seed=cols)
 
 
@@ -83,6 +85,11 @@ def test_init_wrong_zero_outside():
 def test_init_wrong_registered_mask():
     with pytest.raises(TypeError, match="Registered mask must be a bool, not 1"):
         PixelManagementUnit(unsigned(8), cols=3, registered_mask=1)
+
+
+def test_init_wrong_registered_flush():
+    with pytest.raises(TypeError, match="Registered flush must be a bool, not 1"):
+        PixelManagementUnit(unsigned(8), cols=3, registered_flush=1)
 
 
 def test_properties():
