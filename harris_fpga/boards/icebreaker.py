@@ -23,10 +23,11 @@ from ..serial.top import SerialDetector
 #: Defaults: 1024-pixel lines, the 3×3 window, 3 Mbaud (the FT2232H runs it reliably) and a
 #: 45 MHz core clock (an exact 15 clocks per bit), the highest clock with a whole number of
 #: clocks per bit below 48 MHz, at which the build meets timing with the first of its
-#: placement seeds: 45.33 MHz. Aimed at 48 MHz (12 MHz × 4), seeds 1 to 4 reach 43.73, 43.35,
-#: 47.21 and 42.29 MHz, each stopped by a path of 3 to 5 logic levels with 14 to 17 ns of
-#: routing (docs/timing.md). 45 MHz carries 800×600 at 60 frames/s with VESA blanking (a
-#: 40 MHz pixel clock) and 640×480 at 60 (25.175 MHz).
+#: placement seeds: 45.33 MHz. Aimed at 48 MHz (12 MHz × 4), seeds 1 to 11 reach 41.77 to
+#: 47.23 MHz, each stopped by a path of 3 to 5 logic levels with 14 to 17 ns of routing; the
+#: PLL's 45.75 MHz closes but runs the UART 1.7 % fast (docs/timing.md). 45 MHz carries
+#: 800×600 at 60 frames/s with VESA blanking (a 40 MHz pixel clock) and 640×480 at 60
+#: (25.175 MHz).
 #: 1024 rather than 640: the line buffers then fill their block RAMs exactly, so no read-data
 #: multiplexers join part-used RAMs, which costs fewer logic cells; 1280 needs more block RAM
 #: than the UP5K has. The logic squares' tables take the other 12 block RAMs, so the 5×5 window
