@@ -1,6 +1,6 @@
 """Sub-pixel refinement: the centroid of the scores around each pixel, per axis."""
 
-from amaranth.hdl import Module, Mux, unsigned
+from amaranth.hdl import Module, Mux, Signal, unsigned
 from amaranth.lib import data, wiring
 
 from .. import fixedpoint as fx
@@ -229,7 +229,9 @@ class SubPixel(Stage):
             m.d.comb += [v.rem[a].eq(pv.mag[a][:_NORM] << (_F + 1)),
                          v.big[a].eq(pv.mag[a] >= pv.t)]
 
-        # One quotient bit per stage, the highest first.
+        # One quotient bit per stage, the highest first; the step fits where the difference's
+        # borrow is clear, so each stage is one carry chain (a comparison and a subtraction
+        # took two, 6.7 ns in a 150 MHz ULX3S build).
         for bit in reversed(range(_F + 1)):
             prev = s
             s, v = self._stage(m, prev, div, f"div{bit}")
@@ -238,8 +240,10 @@ class SubPixel(Stage):
             m.d.comb += [v.den.eq(pv.den), v.big.eq(pv.big)]
             step = pv.den << bit
             for a in _AXES:
-                fits = pv.rem[a] >= step
-                m.d.comb += [v.rem[a].eq(Mux(fits, pv.rem[a] - step, pv.rem[a])),
+                diff = Signal(num.width + 1, name=f"diff{bit}_{a}")
+                m.d.comb += diff.eq(pv.rem[a] - step)
+                fits = ~diff[-1]
+                m.d.comb += [v.rem[a].eq(Mux(fits, diff[:num.width], pv.rem[a])),
                              v.q[a].eq(pv.q[a] | (fits << bit))]
 
         # The quotient rounded and limited, then given its sign: a carry chain a clock.
