@@ -129,7 +129,8 @@ def _board_frame_rates(board, log):
     """Frame rates at the board's fmax, from cycles measured on the board's own design.
 
     The latency, and so the frame period without blanking, depends on the window size, so
-    each video mode that fits is simulated on the configuration the board was built with.
+    each video mode that fits is simulated at the board's line width and window; the
+    front-end units it was built with (grid selection, sub-pixel, budget) are left out.
     """
     config = HarrisConfig(max_width=board["max_width"], gaussian=board["gaussian"])
     sizes = [size for size in VIDEO_MODES if size[0] <= config.max_width]
