@@ -178,14 +178,16 @@ class HarrisDetector(wiring.Component):
         last = harris
         if cfg.subpixel:
             # The sub-pixel unit's line buffers spread the pipeline over more of the device:
-            # a skid buffer before it gives the stages up to the Harris stage a ready of their
-            # own, a flip-flop like the tail's, so that neither enable crosses the whole
-            # design (a 150 MHz ULX3S build stopped on the tail's ready, routed 4.5 ns across
-            # the device into the Gaussian's registers).
+            # a skid buffer on either side of it gives it, and the stages up to the Harris
+            # stage, a ready of their own, a flip-flop like the tail's, so that no enable
+            # crosses the whole design (150 MHz ULX3S builds stopped on the tail's ready,
+            # routed 4.5 ns across the device into the Gaussian's registers, and with one skid
+            # buffer, 3.7 to 4.1 ns into the sub-pixel unit's).
             units["harris_skid"] = SkidBuffer(framed(harris.output_layout))
             units["subpixel"] = last = SubPixel(harris.output_layout, max_width=cfg.max_width,
                                                 line_memory=self._line_memory, gated=False,
                                                 registered_mask=self._registered_mask)
+            units["subpixel_skid"] = SkidBuffer(framed(last.output_layout))
         units["nms"] = last = NonMaxSuppression(last.output_layout, max_width=cfg.max_width,
                                                 line_memory=self._line_memory, gated=False,
                                                 registered_write=self._registered_write)

@@ -8,6 +8,10 @@ and Yosys cannot infer that register), a board passes its own class with the sam
 longer latency to :class:`~harris_fpga.gateware.core.HarrisDetector` as ``line_memory``; the
 line buffer follows the latency it declares. The core never imports board code.
 
+A memory wide enough to take dozens of block RAMs spans the device; :class:`RegisteredInputs`
+puts a register on each of its inputs, so that the logic that picks them need not reach every
+block in the same clock.
+
 What the read returns when it meets a write to the same word in the same clock differs from
 one block RAM to the next; the line buffer never relies on it.
 """
@@ -19,7 +23,7 @@ from amaranth.lib.wiring import In, Out
 
 from .layouts import check_shape
 
-__all__ = ["LineMemory"]
+__all__ = ["LineMemory", "RegisteredInputs"]
 
 
 class LineMemory(wiring.Component):
@@ -79,4 +83,35 @@ class LineMemory(wiring.Component):
                 m.d.sync += delayed.eq(word)
             word = delayed
         m.d.comb += self.r_data.eq(word)
+        return m
+
+
+class RegisteredInputs(LineMemory):
+    """``inner``, a line memory, with its write and its read's address in flip-flops: the
+    write lands a clock after it is given, the read's word one enabled clock later.
+
+    A read then misses the same writes as one of ``inner`` would (those given in the clock
+    of its address and after), so to its user this is a line memory of one more latency.
+    """
+
+    def __init__(self, inner):
+        if not isinstance(inner, LineMemory):
+            raise TypeError(f"Inner memory must be a LineMemory, not {inner!r}")
+        super().__init__(inner._shape, inner._depth, latency=inner.latency + 1)
+        self._inner = inner
+
+    def elaborate(self, platform):
+        m = Module()
+        m.submodules.inner = inner = self._inner
+        w_addr = Signal.like(self.w_addr, reset_less=True)
+        w_data = Signal(Shape.cast(self._shape), reset_less=True)
+        r_addr = Signal.like(self.r_addr, reset_less=True)
+        we = Signal()
+        m.d.sync += [w_addr.eq(self.w_addr), w_data.eq(self.w_data), we.eq(self.we)]
+        with m.If(self.en):
+            m.d.sync += r_addr.eq(self.r_addr)
+        m.d.comb += [
+            inner.w_addr.eq(w_addr), inner.w_data.eq(w_data), inner.we.eq(we),
+            inner.r_addr.eq(r_addr), inner.en.eq(self.en), self.r_data.eq(inner.r_data),
+        ]
         return m

@@ -6,7 +6,7 @@ from amaranth.lib.wiring import In, Out
 
 from .. import fixedpoint as fx
 from .layouts import COORD, Corner, check_layout
-from .line_memory import LineMemory
+from .line_memory import LineMemory, RegisteredInputs
 from .stream import datapath, framed_stream
 from .threshold import THRESHOLD
 
@@ -122,9 +122,15 @@ class GridSelection(wiring.Component):
         # Each bank's word has a flag above it, set by every write of the fill path: a word it
         # writes holds a corner, strongest first, and the emitter clears the words it reads,
         # so the flag says whether the first entry holds one, as a bit of the read.
+        # With 8 entries a word takes 24 of the ECP5's block RAMs, spread over the device, and
+        # which side owns a bank reaches every one: from its flip-flop, through the choice of
+        # write data, into the blocks across the device, a 150 MHz ULX3S build stopped at
+        # 6.9 ns. The bank's inputs are registered, so that choice is made by the owner's
+        # flip-flop and the blocks are fed from flip-flops of their own.
         banks = []
         for b in range(2):
-            m.submodules[f"bank{b}"] = mem = self._line_memory(unsigned(word.size + 1), cols)
+            mem = RegisteredInputs(self._line_memory(unsigned(word.size + 1), cols))
+            m.submodules[f"bank{b}"] = mem
             banks.append(mem)
         # Each bank's read is registered once more, in the fabric, enabled with the read: the
         # fill's choice of bank and its forwarding then start from flip-flops (from the block
