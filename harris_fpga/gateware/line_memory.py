@@ -88,10 +88,12 @@ class LineMemory(wiring.Component):
 
 class RegisteredInputs(LineMemory):
     """``inner``, a line memory, with its write and its read's address in flip-flops: the
-    write lands a clock after it is given, the read's word one enabled clock later.
+    write lands a clock after it is given, and the read is made at the next enabled clock, so
+    its word comes one enabled clock later than ``inner``'s.
 
-    A read then misses the same writes as one of ``inner`` would (those given in the clock
-    of its address and after), so to its user this is a line memory of one more latency.
+    The word read holds every write given before its address; a write given from then until
+    the read is made may be in it or not (or, to the same word in the clock before, leave it
+    undefined), as a write in the clock of the address may with ``inner``.
     """
 
     def __init__(self, inner):

@@ -259,7 +259,7 @@ class GridSelection(wiring.Component):
             m.d.comb += merged[k].eq(Mux(fm_gt[k], Mux(after_new, shifted, fm.entry),
                                          fm_old[k]))
 
-        # Forwarding. The read issued when a pixel was taken misses the writes of that clock
+        # Forwarding. The read issued when a pixel was taken may miss the writes of that clock
         # and the `lat` after it, and the one the corner two ahead will make: those of the
         # corners 2 to lat + 3 pixels ahead (the one just ahead is never of the same cell).
         # When the word comes out, the corner 2 ahead is merging, the one 3 ahead writing and
