@@ -152,13 +152,15 @@ class FrameParser(wiring.Component):
 
         # Where the next pixel lies, as the columns and lines left in the frame after it and
         # flags for "last of its line", "in the last line" and "last of the frame", all
-        # registers, with the header's width and height less one for the reloads.
-        cols_left = Signal(COORD)
+        # registers, with the header's width and height less one for the reloads. The column
+        # count is only as wide as `max_width` needs (a wider frame is refused): its
+        # decrement's carry chain was the critical path of a 48 MHz iCE40 build.
+        cols_left = Signal(range(self._max_width))
         rows_left = Signal(COORD)
         at_eol = Signal()
         last_row = Signal()
         at_eof = Signal()
-        width_less1 = Signal(COORD)
+        width_less1 = Signal(range(self._max_width))
         width_is1 = Signal()
         width_is2 = Signal()
         cols_is1 = Signal()                     # cols_left == 1, and rows_left == 1: kept
