@@ -132,17 +132,16 @@ class GridSelection(wiring.Component):
             mem = RegisteredInputs(self._line_memory(unsigned(word.size + 1), cols))
             m.submodules[f"bank{b}"] = mem
             banks.append(mem)
-        # Each bank's read is registered once more, in the fabric, enabled with the read: the
-        # fill's choice of bank and its forwarding then start from flip-flops (from the block
-        # RAM's output register, across the device, through them into `old`, a 150 MHz ULX3S
-        # build stopped at 7.2 ns, 3 logic levels, 5.5 ns of routing). The fill path and the
-        # emitter follow the latency with it.
-        reads = []
-        for b, mem in enumerate(banks):
-            read = Signal(word.size + 1, name=f"read{b}", reset_less=True)
-            with m.If(mem.en):
-                m.d.sync += read.eq(mem.r_data)
-            reads.append(read)
+        # The reads are registered once more, in the fabric: the fill's from the bank of its
+        # pixel, enabled with the fill, and the emitter's from its bank, so that the fill's
+        # forwarding starts from flip-flops (from the block RAM's output register, across the
+        # device, through the choice of bank into `old`, a 150 MHz ULX3S build stopped at
+        # 7.2 ns, 3 logic levels, 5.5 ns of routing) and takes one word from the memories,
+        # not one a bank (with the bank's inputs registered, the forwarding's longer history
+        # and both banks' words, from the choice's flip-flops into `old`, took 7.2 ns, 4 logic
+        # levels). The fill path and the emitter follow the latency with it.
+        fill_read = Signal(word.size + 1, reset_less=True)
+        e_read = Signal(word.size + 1, reset_less=True)
         lat = banks[0].latency + 1
         # Stages after the pixel is taken: the read's `lat`, the forwarded word's register,
         # the comparison, the merge; the last one writes.
@@ -265,14 +264,14 @@ class GridSelection(wiring.Component):
         # When the word comes out, the corner 2 ahead is merging, the one 3 ahead writing and
         # the others in the history; whether each is of the same cell is worked out a clock
         # before, into `same`.
-        # The choice among them and the two banks' reads is one-hot, registered, so that the
+        # The choice among them and the read is one-hot, registered, so that the
         # word is an AND-OR of flip-flops, two logic levels (a priority chain of multiplexers
         # took three, from the fill's bank bit across the device into `old`, 7.5 ns in a
         # 150 MHz ULX3S build); the comparisons are made a clock before that, with the pixels
         # one place behind (the fill moves in step), and the priority from them (both in one
         # clock took 7.1 ns).
         ahead = [f[lat + 1], fm, fw, *hist]
-        words = [merged, fw_word, *hist_word, reads[0][:word.size], reads[1][:word.size]]
+        words = [merged, fw_word, *hist_word, fill_read[:word.size]]
         use = Signal(len(words))
         same = Signal(len(ahead))
         here = f[lat - 1]
@@ -282,8 +281,8 @@ class GridSelection(wiring.Component):
                 m.d.sync += same[d].eq(other.valid & other.cand & (other.bank == early.bank)
                                        & (other.col == early.col))
             m.d.sync += [use[d].eq(same[d] & ~same[:d].any()) for d in range(len(ahead))]
-            m.d.sync += [use[-2].eq(~same.any() & ~here.bank),
-                         use[-1].eq(~same.any() & here.bank)]
+            m.d.sync += [use[-1].eq(~same.any()),
+                         fill_read.eq(Mux(here.bank, banks[1].r_data, banks[0].r_data))]
         forwarded = 0
         for d, candidate in enumerate(words):
             forwarded = forwarded | Mux(use[d], Value.cast(candidate), 0)
@@ -316,7 +315,8 @@ class GridSelection(wiring.Component):
         # Emitter.
         e_bank = Signal()
         m.d.comb += e_bank_next.eq(e_bank)
-        m.d.sync += e_bank.eq(e_bank_next)
+        m.d.sync += [e_bank.eq(e_bank_next),
+                     e_read.eq(Mux(e_bank, banks[1].r_data, banks[0].r_data))]
         e_col = Signal(range(cols + 1))
         e_x = Signal(COORD)
         e_y = Signal(COORD)
@@ -461,9 +461,8 @@ class GridSelection(wiring.Component):
         m.d.comb += [e_clear.eq(e_latch), e_sending_next.eq(e_sending)]
         m.d.sync += [e_sending.eq(e_sending_next), e_go.eq(e_sending_next & ~bypass_next)]
         with m.If(e_latch):
-            read = Mux(e_bank, reads[1], reads[0])
-            m.d.sync += [e_word.eq(read[:word.size]), e_k.eq(0)]
-            m.d.comb += e_sending_next.eq(read[word.size])
+            m.d.sync += [e_word.eq(e_read[:word.size]), e_k.eq(0)]
+            m.d.comb += e_sending_next.eq(e_read[word.size])
         with m.Elif(e_go & out_free):
             m.d.sync += [e_word.eq(e_word.as_value() >> entry.size), e_k.eq(e_k + 1)]
             m.d.comb += e_sending_next.eq((e_k != k_max - 1) & (e_word[1].score != 0)
