@@ -372,20 +372,11 @@ class GridSelection(wiring.Component):
             with m.State("LATCH"):
                 m.next = "EMIT"
             with m.State("EMIT"):
-                entry_k = e_word[0]
                 with m.If(~e_sending):
                     m.d.sync += [e_col.eq(e_col + 1), e_x.eq(e_x + cell)]
                     m.next = "SCAN"
                 with m.Else():
-                    m.d.comb += [
-                        e_offer.eq(1),
-                        e_record.x.eq(e_x + entry_k.lx),
-                        e_record.y.eq(e_y + entry_k.ly),
-                        e_record.score.eq(entry_k.score),
-                        e_record.corner.eq(1),
-                    ]
-                    if self._offsets:
-                        m.d.comb += [e_record.dx.eq(entry_k.dx), e_record.dy.eq(entry_k.dy)]
+                    m.d.comb += e_offer.eq(1)
             with m.State("CLOSE_OR_DONE"):
                 with m.If(e_done | e_taken):
                     m.next = "IDLE"
@@ -395,13 +386,23 @@ class GridSelection(wiring.Component):
         # `full` and the emitter's bank, is then a few gates of flip-flops (decoded from the
         # state and the bank's `last` it stopped a 150 MHz ULX3S build, 7.4 ns).
         with m.If(e_close):
-            m.d.comb += [
-                e_offer.eq(1),
-                e_record.x.eq(Mux(e_bank, last_x[1], last_x[0])),
-                e_record.y.eq(Mux(e_bank, last_y[1], last_y[0])),
-                e_record.score.eq(self.threshold),
-                e_record.eof.eq(1),
-            ]
+            m.d.comb += e_offer.eq(1)
+        # The record offered: the word's first entry, or with `e_close` the frame's closing
+        # record, whatever the state (it is taken only when offered), so that the sums start
+        # from flip-flops (decoded from the state before them, a 150 MHz ULX3S build stopped
+        # there, from the state through the sum into the output register, 7.1 ns, 4 logic
+        # levels).
+        entry_k = e_word[0]
+        m.d.comb += [
+            e_record.x.eq(Mux(e_close, Mux(e_bank, last_x[1], last_x[0]), e_x + entry_k.lx)),
+            e_record.y.eq(Mux(e_close, Mux(e_bank, last_y[1], last_y[0]), e_y + entry_k.ly)),
+            e_record.score.eq(Mux(e_close, self.threshold, entry_k.score)),
+            e_record.corner.eq(~e_close),
+            e_record.eof.eq(e_close),
+        ]
+        if self._offsets:
+            m.d.comb += [e_record.dx.eq(Mux(e_close, 0, entry_k.dx)),
+                         e_record.dy.eq(Mux(e_close, 0, entry_k.dy))]
         with m.If(e_done | (e_close & out_free & ~bypass)):
             m.d.comb += [full_next.bit_select(e_bank, 1).eq(0), e_bank_next.eq(~e_bank),
                          claimed_next.bit_select(e_bank, 1).eq(0)]
