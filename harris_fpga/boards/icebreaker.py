@@ -21,11 +21,10 @@ from ..bitstream.clocks import ice40_pll, pll_domain
 from ..serial.top import SerialDetector
 
 #: Defaults: 1024-pixel lines, the 3×3 window, 3 Mbaud (the FT2232H runs it reliably) and a
-#: 45 MHz core clock (an exact 15 clocks per bit), the highest clock with a whole number of
-#: clocks per bit below 48 MHz, at which the build meets timing with the first of its
-#: placement seeds: 45.33 MHz. Aimed at 48 MHz (12 MHz × 4), seeds 1 to 11 reach 41.77 to
-#: 47.23 MHz, each stopped by a path of 3 to 5 logic levels with 14 to 17 ns of routing; the
-#: PLL's 45.75 MHz closes but runs the UART 1.7 % fast (docs/timing.md). 45 MHz carries
+#: 48 MHz core clock (12 MHz × 4, an exact 16 clocks per bit), at which the build meets timing
+#: with the first of its placement seeds, 4: 48.30 MHz. At 89 % of the logic cells each seed
+#: stops on another path of 3 to 5 logic levels with 14 to 17 ns of routing, so the others
+#: (docs/timing.md gives each one's fmax) are there for a changed netlist. 48 MHz carries
 #: 800×600 at 60 frames/s with VESA blanking (a 40 MHz pixel clock) and 640×480 at 60
 #: (25.175 MHz).
 #: 1024 rather than 640: the line buffers then fill their block RAMs exactly, so no read-data
@@ -34,8 +33,8 @@ from ..serial.top import SerialDetector
 #: (10 such squares) does not fit, and neither do the grid selection and the budget unit
 #: (``--cell 32``, ``--budget-unit``), whose memories need block RAM; ``--subpixel`` needs
 #: none, and with the tables in block RAM is untried.
-DEFAULTS = dict(max_width=1024, gaussian=3, clock_mhz=45.0, baud=3_000_000,
-                seeds=(1, 2, 3, 4, 5, 6), cell=0, per_cell=1, subpixel=False, budget_unit=False)
+DEFAULTS = dict(max_width=1024, gaussian=3, clock_mhz=48.0, baud=3_000_000,
+                seeds=(3, 4, 8, 5, 1, 2), cell=0, per_cell=1, subpixel=False, budget_unit=False)
 
 #: SB_MAC16 blocks on the UP5K.
 DSPS = 8

@@ -34,7 +34,7 @@ def test_icebreaker_smoke():
     pcf = files["top.pcf"]
     assert "set_io uart_0__rx__io 6" in pcf and "set_io uart_0__tx__io 9" in pcf
     assert "set_frequency clk12_0__io 12.0" in pcf   # the PLL output's is derived from it
-    assert (config.max_width, config.gaussian, clock_hz) == (1024, 3, 45e6)
+    assert (config.max_width, config.gaussian, clock_hz) == (1024, 3, 48e6)
 
 
 @pytest.mark.parametrize("variant", ["12F", "25F", "45F", "85F"])
@@ -57,8 +57,8 @@ def test_ulx3s_smoke(variant):
 @pytest.mark.parametrize("argv, message", [
     (["--out", "x", "--gaussian", "4"], "argument --gaussian: invalid choice: 4"),
     (["--out", "x", "--clock-mhz", "900"], "An iCE40 PLL cannot make 900 MHz from 12 MHz"),
-    (["--out", "x", "--baud", "50000000"], "Baud rate 50000000 is too high for a 45000000.0 Hz"),
-    (["--out", "x", "--baud", "4000000"], "Baud rate 4000000 is 2.3% off at 45000000.0 Hz"),
+    (["--out", "x", "--baud", "50000000"], "Baud rate 50000000 is too high for a 48000000.0 Hz"),
+    (["--out", "x", "--baud", "3300000"], "Baud rate 3300000 is 3.0% off at 48000000.0 Hz"),
     (["--out", "x", "--max-width", "1"], "max_width must be an integer in 2..65535"),
     (["--out", "x", "--seeds", "1,x"], "seeds must be comma-separated integers, not '1,x'"),
     (["--out", "x", "--seeds", ""], "seeds must be comma-separated integers, not ''"),
@@ -195,7 +195,7 @@ def _check_report(out, result, report, *, family):
 def test_icebreaker_build_meets_timing(tmp_path):
     out, result, report = _build(tmp_path, "icebreaker")
     assert report["board"] == "icebreaker" and report["device"] == "iCE40UP5K-SG48"
-    assert report["timing_met"] is True and report["fmax_mhz"] >= report["clock_mhz"] == 45.0
+    assert report["timing_met"] is True and report["fmax_mhz"] >= report["clock_mhz"] == 48.0
     assert report["brams"]["available"] == 30 and report["dsps"] == {"used": 8, "available": 8}
     assert report["pnr_opts"] == ["--opt-timing"]
     _check_report(out, result, report, family="ice40")
