@@ -8,7 +8,7 @@ from .arith import Minus, shifted_terms, sum_stages, tree_depth
 from .layouts import check_layout
 from .line_memory import LineMemory
 from .pmu import PixelManagementUnit
-from .stream import Latency, Stage, datapath, framed_stream, register, stage
+from .stream import Latency, SkidBuffer, Stage, datapath, framed, framed_stream, register, stage
 from .stream_buffer import StreamBuffer
 
 __all__ = ["SubPixel"]
@@ -101,12 +101,12 @@ class SubPixel(Stage):
     @property
     def latency(self):
         """The line buffers, the weights' register, the column sums, the window and its
-        register, the row sums, the magnitudes, two clocks of shift, the divider's operands,
+        register, the row sums, the skid buffer after them, the magnitudes, two clocks of shift, the divider's operands,
         one clock per quotient bit, the rounding and the offsets' register.
         """
         sums = tree_depth(len(_weighted(range(_SIZE), _moment(fx.TAPER))), _PER_CLOCK)
         return (self._lines.latency + PixelManagementUnit.window_latency(_SIZE)
-                + Latency(cycles=2 + 2 * sums + 4 + (_F + 1) + 2))
+                + SkidBuffer.LATENCY + Latency(cycles=2 + 2 * sums + 4 + (_F + 1) + 2))
 
     def _stage(self, m, prev, fields, name):
         """A registered stage after ``prev`` carrying ``fields`` and the centre pixel."""
@@ -169,6 +169,14 @@ class SubPixel(Stage):
                        out.t.eq(s["t"]), out.m.x.eq(s["mx"]), out.m.y.eq(s["my"]),
                        out.centre.eq(centre)]),
                    per_clock=_PER_CLOCK)
+
+        # A skid buffer between the sums and the divider gives each half a ready of its own, a
+        # flip-flop: the unit's line buffers and the stages after them spread over the device,
+        # and one ready reaching them all stopped 150 MHz ULX3S builds, routed 3.7 to 4.1 ns
+        # across it.
+        m.submodules.sums_skid = sums_skid = SkidBuffer(framed(sums_layout))
+        wiring.connect(m, sums, sums_skid.i)
+        sums = sums_skid.o
 
         # The moments' magnitudes and signs, and the group of 8 bits of t that holds its top
         # bit with that bit's place in it: the shift that leaves t NORM significant bits (its
