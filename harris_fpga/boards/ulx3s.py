@@ -35,8 +35,9 @@ DEFAULT_VARIANT = "85F"
 #: clock (an exact 50 clocks per bit), the first above 1080p60's 148.5 MHz with CEA-861
 #: blanking that is a whole number of clocks per bit. With the front-end units all built
 #: (32-pixel cells of 8 corners, sub-pixel offsets, budget) the build meets timing with
-#: placement seed 2, at 156.37 MHz; seed 1 reaches 147.34 (docs/timing.md).
-DEFAULTS = dict(max_width=1920, gaussian=5, clock_mhz=150.0, baud=3_000_000, seeds=(2, 1),
+#: placement seed 3, at 150.94 MHz; seeds 1, 2, 4 and 6 reach 138.24, 140.02, 144.82 and
+#: 135.35 (docs/timing.md).
+DEFAULTS = dict(max_width=1920, gaussian=5, clock_mhz=150.0, baud=3_000_000, seeds=(3, 2, 1),
                 cell=32, per_cell=8, subpixel=True, budget_unit=True)
 
 #: How this board builds the detector: Yosys maps neither a multiplier's registers nor a block
