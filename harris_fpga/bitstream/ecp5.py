@@ -120,7 +120,10 @@ class ECP5DistributedFIFO(Elaboratable, FIFOInterface):
     blocks (8.0 ns). The storage is a memory per 16 words, one LUT RAM deep, and the read picks
     its word by a one-hot register of the block that holds the head, an AND-OR: decoded from
     the read address, the multiplexer across the blocks took four LUTs after the RAM
-    (7.5 ns).
+    (7.5 ns). Each block's word at the next clock's head is read a clock ahead, into
+    flip-flops, and the AND-OR picks among those (with a word written there in that clock
+    taken from the write instead): from the read address through the RAM and the AND-OR into
+    the output register, 150 MHz ULX3S builds stopped at 6.7 to 6.8 ns, 4 logic levels.
     """
 
     #: Words in a LUT RAM (``DPR16X4``).
@@ -143,8 +146,15 @@ class ECP5DistributedFIFO(Elaboratable, FIFOInterface):
         m.d.comb += [self.w_rdy.eq(not_full), self.level.eq(level + self.r_rdy),
                      self.w_level.eq(self.level), self.r_level.eq(self.level)]
 
+        def step(counter):
+            return Mux(counter == inner_depth - 1, 0, counter + 1)
+
         produce = Signal(range(inner_depth))
         consume = Signal(range(inner_depth))
+        after = Signal(range(inner_depth), init=1 % inner_depth)
+        # The head's place next clock: where each block is read, a clock ahead.
+        ahead = Signal(range(inner_depth))
+        m.d.comb += ahead.eq(Mux(do_read, after, consume))
         blocks = -(-inner_depth // self.BLOCK)
         head = Signal(blocks, init=1)               # the block at `consume`, one-hot
         words = []
@@ -155,22 +165,25 @@ class ECP5DistributedFIFO(Elaboratable, FIFOInterface):
             storage.attrs["ram_style"] = "distributed"
             w_port = storage.write_port()
             r_port = storage.read_port(domain="comb")
+            word = Signal(self.width, name=f"word{b}", reset_less=True)
             m.d.comb += [w_port.addr.eq(produce), w_port.data.eq(self.w_data),
                          w_port.en.eq(do_write & (produce // self.BLOCK == b)),
-                         r_port.addr.eq(consume)]
-            words.append(r_port.data & head[b].replicate(self.width))
+                         r_port.addr.eq(ahead)]
+            m.d.sync += word.eq(r_port.data)
+            words.append(word & head[b].replicate(self.width))
+        # A word written where the head will be was not in the read a clock ahead.
+        fresh = Signal()
+        fresh_data = Signal(self.width, reset_less=True)
+        m.d.sync += [fresh.eq(do_write & (produce == ahead)), fresh_data.eq(self.w_data)]
         r_data = Signal(self.width, reset_less=True)
         m.d.comb += self.r_data.eq(r_data)
         with m.If(do_read):
-            m.d.sync += r_data.eq(reduce(operator.or_, words))
-
-        def step(counter):
-            return Mux(counter == inner_depth - 1, 0, counter + 1)
+            m.d.sync += r_data.eq(Mux(fresh, fresh_data, reduce(operator.or_, words)))
 
         with m.If(do_write):
             m.d.sync += produce.eq(step(produce))
         with m.If(do_read):
-            m.d.sync += consume.eq(step(consume))
+            m.d.sync += [consume.eq(after), after.eq(step(after))]
             with m.If((consume % self.BLOCK == self.BLOCK - 1) | (consume == inner_depth - 1)):
                 m.d.sync += head.eq(head.rotate_left(1))
         # The flags follow the level's step, not the next level compared: through the sum's
