@@ -150,6 +150,7 @@ class GridSelection(wiring.Component):
         # Position of the incoming pixel.
         lx = Signal(range(cell))
         ly = Signal(range(cell))
+        ly_last = Signal()                          # ly == cell - 1, kept a clock ahead
         col = Signal(range(cols))
         x = Signal(COORD)
         y = Signal(COORD)
@@ -206,7 +207,11 @@ class GridSelection(wiring.Component):
         take = self.i.valid & self.i.ready
 
         # Taking the pixel, and the read of its cell.
-        band_end = p.eol & ((ly == cell - 1) | p.eof)
+        # The band's end, from flip-flops: with `ly` compared with the cell's last line here,
+        # a 150 MHz ULX3S build stopped on the input's handshake, from `ly` through that
+        # comparison and the take into the enables of the band's registers (7.2 ns, 4 logic
+        # levels).
+        band_end = p.eol & (ly_last | p.eof)
         corner = p.value.mask
         taken = Signal(f_layout)
         m.d.comb += [
@@ -240,9 +245,9 @@ class GridSelection(wiring.Component):
                 m.d.sync += col.eq(col + 1)
             with m.If(p.eol):
                 m.d.sync += [lx.eq(0), col.eq(0), x.eq(0), y.eq(y + 1),
-                             ly.eq(Mux(ly == cell - 1, 0, ly + 1))]
+                             ly.eq(Mux(ly_last, 0, ly + 1)), ly_last.eq(ly == cell - 2)]
             with m.If(band_end):
-                m.d.sync += [bank.eq(~bank), band_y.eq(band_y + cell), ly.eq(0)]
+                m.d.sync += [bank.eq(~bank), band_y.eq(band_y + cell), ly.eq(0), ly_last.eq(0)]
             with m.If(p.eof):
                 m.d.sync += [y.eq(0), band_y.eq(0)]
         bank_next = Mux(take & band_end, ~bank, bank)
