@@ -34,10 +34,9 @@ DEFAULT_VARIANT = "85F"
 #: Defaults: 1080p lines, the 5×5 window, 3 Mbaud (the FT231X's top rate) and a 150 MHz core
 #: clock (an exact 50 clocks per bit), the first above 1080p60's 148.5 MHz with CEA-861
 #: blanking that is a whole number of clocks per bit. With the front-end units all built
-#: (32-pixel cells of 8 corners, sub-pixel offsets, budget) the build meets timing with
-#: placement seed 3, at 150.94 MHz; seeds 1, 2, 4 and 6 reach 138.24, 140.02, 144.82 and
-#: 135.35 (docs/timing.md).
-DEFAULTS = dict(max_width=1920, gaussian=5, clock_mhz=150.0, baud=3_000_000, seeds=(3, 2, 1),
+#: (32-pixel cells of 8 corners, sub-pixel centroids, budget) the build meets timing with
+#: placement seed 1, at 151.35 MHz; seeds 2 and 3 reach 143.27 and 144.93 (docs/timing.md).
+DEFAULTS = dict(max_width=1920, gaussian=5, clock_mhz=150.0, baud=3_000_000, seeds=(1, 3, 2),
                 cell=32, per_cell=8, subpixel=True, budget_unit=True)
 
 #: How this board builds the detector: Yosys maps neither a multiplier's registers nor a block
