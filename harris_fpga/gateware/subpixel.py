@@ -101,8 +101,9 @@ class SubPixel(Stage):
     @property
     def latency(self):
         """The line buffers, the weights' register, the column sums, the window and its
-        register, the row sums, the skid buffer after them, the magnitudes, two clocks of shift, the divider's operands,
-        one clock per quotient bit, the rounding and the offsets' register.
+        register, the row sums, the skid buffer after them, the magnitudes, two clocks of
+        shift, the divider's operands, one clock per quotient bit, the rounding and the
+        offsets' register.
         """
         sums = tree_depth(len(_weighted(range(_SIZE), _moment(fx.TAPER))), _PER_CLOCK)
         return (self._lines.latency + PixelManagementUnit.window_latency(_SIZE)
