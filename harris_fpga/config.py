@@ -28,8 +28,7 @@ class HarrisConfig:
         The default is 3 because that is what fits the iCE40 UP5K: a 5×5 window needs 18
         multipliers against the UP5K's 8 DSPs, and the other 10, built from tables in three
         block RAMs each, need all 30 of the UP5K's block RAMs before the line buffers take
-        any. The ECP5 build uses 5, which
-        agrees better with scikit-image.
+        any. The ECP5 build uses 5, which agrees better with scikit-image.
     k : Fraction or float or str
         Harris sensitivity. It must be an exact dyadic fraction (``n / 2**b``) in (0, 1/4), so
         that ``k·trace²`` is a shift-and-add in the gateware; the denominator is at most 2**16

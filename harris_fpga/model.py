@@ -8,14 +8,12 @@ import numpy as np
 
 from . import widths as fx
 from .config import HarrisConfig
+from .widths import STAGES
 
 __all__ = ["STAGES", "CORNER_FIELDS", "harris_stages", "harris_sequence", "maxima_records",
            "corner_records", "corners_from_stages",
            "sobel", "smooth", "response", "local_max", "subpixel_offsets", "select",
            "budget_threshold", "primed_threshold", "refined_positions"]
-
-#: Stage names, in pipeline order.
-STAGES = ("gray", "ix", "iy", "ixx", "iyy", "ixy", "gxx", "gyy", "gxy", "score", "mask")
 
 #: Columns of a corner record array: the integer pixel, the score, the sub-pixel offsets in
 #: 1/2**SUBPIXEL_BITS px (the refined position is ``x + dx / 2**SUBPIXEL_BITS``).

@@ -48,7 +48,7 @@ is k's denominator; ``k < 1/4`` keeps ``k·trace² < 2**30``.
 """
 
 __all__ = [
-    "GRAY_BITS", "GRAD_BITS", "SQUARE_BITS", "CROSS_BITS", "G_EXTRA_SHIFT", "G_DIAG_BITS",
+    "STAGES", "GRAY_BITS", "GRAD_BITS", "SQUARE_BITS", "CROSS_BITS", "G_EXTRA_SHIFT", "G_DIAG_BITS",
     "G_CROSS_BITS", "DET_BITS", "TRACE_BITS", "SCORE_BITS", "SQUARE_MAX", "G_DIAG_MAX",
     "G_CROSS_MIN", "DET_MIN", "DET_MAX", "binomial", "g_shift", "score_bounds",
     "SUBPIXEL_BITS", "SUBPIXEL_NORM", "SUBPIXEL_RADIUS", "TAPER", "WEIGHT_BITS",
@@ -56,6 +56,9 @@ __all__ = [
     "HIST_MANTISSA", "HIST_BINS", "HIST_COUNT_BITS", "BUDGET_BITS", "BUDGET_STEP", "hist_bin",
     "hist_floor",
 ]
+
+#: Stage names, in pipeline order: the model's arrays and the hardware's taps, by these names.
+STAGES = ("gray", "ix", "iy", "ixx", "iyy", "ixy", "gxx", "gyy", "gxy", "score", "mask")
 
 # Bit widths; the signedness of each is in the table above and in the shapes of fixedpoint.
 GRAY_BITS = 8

@@ -36,7 +36,7 @@ from ..gateware.core import HarrisDetector
 from ..gateware.layouts import Corner, Pixel
 from ..gateware.threshold import THRESHOLD
 from ..serial.top import SerialDetector
-from ..sim.verilator import _DRIVE, _verilator
+from ..sim.toolchain import STREAM_DRIVE, find_verilator
 from .ecp5_models import ecp5_models
 from .netlist import read_netlist
 from .toolchain import use_yowasp_where_missing
@@ -245,14 +245,14 @@ class GateLevelNetlist:
         """Build the simulator (once); returns its path."""
         if self._exe is not None:
             return self._exe
-        exe, env, _ = _verilator()
+        exe, env, _ = find_verilator()
         models = self._models()
         include = yosys_share() / self.family
         started = time.perf_counter()
         work = Path(tempfile.mkdtemp(prefix="verilator-", dir=self.folder))
         try:
             shutil.copy(self.harness, work / self.harness.name)
-            shutil.copy(_DRIVE, work / _DRIVE.name)
+            shutil.copy(STREAM_DRIVE, work / STREAM_DRIVE.name)
             command = [exe, *_VERILATOR_FLAGS, "-CFLAGS", " ".join(_field_defines()),
                        f"-I{include}", "-j", str(min(os.cpu_count() or 1, 4)),
                        "--top-module", "netlist", "--Mdir", "obj", "-o", "gatelevel",

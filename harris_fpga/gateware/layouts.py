@@ -9,7 +9,7 @@ from amaranth.hdl import Cat, Shape, unsigned
 from amaranth.lib import data
 
 from .. import fixedpoint as fx
-from ..model import STAGES
+from ..widths import STAGES
 
 __all__ = ["Pixel", "Corner", "COORD", "STAGE_SHAPES", "tap_layout", "taps_layout",
            "carry_taps", "check_shape", "check_layout"]
@@ -45,7 +45,7 @@ class Corner(data.Struct):
     eof: 1
 
 
-#: The shape of every stage's value, by the stage names of :data:`harris_fpga.model.STAGES`.
+#: The shape of every stage's value, by the stage names of :data:`harris_fpga.widths.STAGES`.
 STAGE_SHAPES = {
     "gray": fx.GRAY,
     "ix": fx.GRAD, "iy": fx.GRAD,

@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from harris_fpga.bitstream.ecp5_models import ecp5_models
-from harris_fpga.sim.verilator import _verilator
+from harris_fpga.sim.toolchain import find_verilator
 
 WORDS = 512
 #: The pins of one cycle, from the top: ADA, DIA, DIB, then ADB of the 36- and 18-bit readers.
@@ -154,7 +154,7 @@ def test_dp16kd_36_bit_pseudo_dual_port(tmp_path):
         lines.append(f"{value:x}")
     (tmp_path / "ops.hex").write_text("\n".join(lines) + "\n")
 
-    exe, env, _ = _verilator()
+    exe, env, _ = find_verilator()
     subprocess.run([exe, "--cc", "--exe", "--build", "-Wno-fatal", "-Wno-lint", "-Wno-style",
                     "--top-module", "bench", "-o", "bench", "-j", "2",
                     "bench.v", "models.v", "main.cpp"],

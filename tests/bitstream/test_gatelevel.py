@@ -25,7 +25,7 @@ from harris_fpga.link.protocol import RecordDecoder, StartRecord, encode_frame, 
 from harris_fpga.link.simlink import quiet_patience
 from harris_fpga.model import harris_sequence
 from harris_fpga.serial.serializer import board_fields
-from harris_fpga.sim.verilator import _verilator
+from harris_fpga.sim.toolchain import find_verilator
 from tests.images import crop, extremes
 
 
@@ -165,7 +165,7 @@ def test_logic_square_netlist_squares_every_gradient(tmp_path):
     assert cells.count("SB_RAM40_4K") == 3
 
     (tmp_path / "bench.v").write_text(_SQUARE_BENCH % {"latency": LogicSquare.latency})
-    exe, env, _ = _verilator()
+    exe, env, _ = find_verilator()
     models = yosys_share() / family / "cells_sim.v"
     subprocess.run([exe, "--binary", "--timing", "-CFLAGS", "-fcoroutines", "-Wno-fatal",
                     "-Wno-lint", "-Wno-style", "-DNO_ICE40_DEFAULT_ASSIGNMENTS",
