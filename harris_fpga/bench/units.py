@@ -22,6 +22,7 @@ import tempfile
 import time
 from pathlib import Path
 
+from ..bitstream import platform_family
 from ..bitstream.gatelevel import synthesize_netlist
 from ..boards import board_design
 from .boards import log_cause
@@ -99,13 +100,14 @@ def measure_units(log, *, boards=("icebreaker",)):
     """
     out = []
     for board in boards:
-        family, link, synth_opts = board_design(board)
+        platform, link, synth_opts = board_design(board)
+        family = platform_family(platform)
         opts = [*synth_opts, "-noflatten"]
         log(f"units: synthesising {board}'s UART top with {' '.join(opts)}")
         with tempfile.TemporaryDirectory(prefix="harris-bench-units-") as work:
             started = time.perf_counter()
             try:
-                synthesize_netlist(link, family=family, synth_opts=opts, out_dir=work)
+                synthesize_netlist(link, platform=platform, synth_opts=opts, out_dir=work)
             except subprocess.CalledProcessError:
                 out.append(dict(board=board,
                                 error=f"Yosys failed: {log_cause(Path(work) / 'yosys.log')}"))

@@ -29,7 +29,7 @@ from .report import DSP_TIMING, format_summary, parse_nextpnr, uart_figures
 from .steps import run_plan
 from .toolchain import use_yowasp_where_missing
 
-__all__ = ["BoardTop", "build_board", "board_main", "detector_config"]
+__all__ = ["BoardTop", "build_board", "board_main", "detector_config", "platform_family"]
 
 #: What a board's ``make_top`` returns: the platform, the top-level, the detector's
 #: configuration and the clock the PLL really makes, in Hz.
@@ -50,10 +50,13 @@ def _say(line):
     print(line, flush=True)
 
 
-def _family(platform):
+def platform_family(platform):
+    """A platform's FPGA family as Yosys's synthesis and the report readers name it:
+    ``"ice40"`` or ``"ecp5"``.
+    """
     family = str(getattr(platform, "family", "")).lower()
     if family not in ("ice40", "ecp5"):
-        raise ValueError(f"No report reader for the platform {platform!r}")
+        raise ValueError(f"No iCE40 or ECP5 flow for the platform {platform!r}")
     return family
 
 
@@ -114,7 +117,7 @@ def build_board(platform: Platform, top: Elaboratable, *, board: str, out_dir: s
     subprocess.CalledProcessError
         If a tool fails.
     """
-    family = _family(platform)
+    family = platform_family(platform)
     use_yowasp_where_missing()
     build_dir = os.path.join(out_dir, "build")
     os.makedirs(build_dir, exist_ok=True)

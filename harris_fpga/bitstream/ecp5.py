@@ -5,8 +5,17 @@ whose output register is off: it infers neither. At 150 MHz both are too slow th
 DP16KD's unregistered output alone takes 5.8 ns of the 6.7), so the ULX3S build instantiates
 them here, with the registers on, in the shapes the core's
 :class:`~harris_fpga.gateware.multiplier.PipelinedMultiplier` and
-:class:`~harris_fpga.gateware.line_memory.LineMemory` define; their latencies are the same
-as those classes', so a simulation of the core describes this build cycle for cycle.
+:class:`~harris_fpga.gateware.line_memory.LineMemory` define, each with its latency: the
+multiplier's two clocks, as the core's, the line memory's two, a clock more than the core's
+block RAM read (:data:`harris_fpga.boards.fabrics.ECP5` holds them with the ECP5's other
+choices).
+
+Elaborated without a platform, in a simulation, each is the core's class it stands in for,
+with the same latency: Amaranth's simulator cannot run an ``Instance`` (it leaves its outputs
+at zero), and one elaboration serves both engines. The gate-level test
+(``tests/bitstream/test_gatelevel.py``) simulates the ULX3S netlist, with these blocks and
+:mod:`.ecp5_models`, and finds every corner in the same cycle as that simulation of the ECP5
+fabric does, so a simulation with the fabric describes the build cycle for cycle.
 """
 
 import operator
@@ -24,9 +33,13 @@ __all__ = ["ECP5Multiplier", "ECP5LineMemory", "ECP5DistributedFIFO", "dp16kd_wi
 
 
 class ECP5Multiplier(PipelinedMultiplier):
-    """A ``MULT18X18D`` with its input and output registers on, held by ``en``."""
+    """A ``MULT18X18D`` with its input and output registers on, held by ``en``; without a
+    platform, :class:`~harris_fpga.gateware.multiplier.PipelinedMultiplier`.
+    """
 
     def elaborate(self, platform):
+        if platform is None:
+            return super().elaborate(platform)
         m = Module()
         product = Signal(36)
         ports = {f"o_P{k}": product[k] for k in range(36)}
@@ -62,13 +75,16 @@ def dp16kd_width(depth):
 
 class ECP5LineMemory(LineMemory):
     """DP16KD blocks side by side: port A writes, port B reads into the block's output
-    register (``REGMODE_B = "OUTREG"``).
+    register (``REGMODE_B = "OUTREG"``), enabled with the read; without a platform,
+    :class:`~harris_fpga.gateware.line_memory.LineMemory` of the same latency, 2.
     """
 
     def __init__(self, shape, depth):
         super().__init__(shape, depth, latency=2)
 
     def elaborate(self, platform):
+        if platform is None:
+            return super().elaborate(platform)
         m = Module()
         width = Shape.cast(self._shape).width
         block_width = dp16kd_width(self._depth)

@@ -11,10 +11,11 @@
 //
 // The netlist is the detector as a board synthesises it, with a synchronous reset: the
 // harness holds reset for a few cycles, then offers the pixels with the stream rules kept
-// (an offered pixel holds until it is taken) and takes corner records. stdout gets one line
-// per corner record, its payload in hexadecimal, and "closed N" after each frame's closing
-// record, N the cycles since reset. The framing bits come from the Python layouts as -D
-// definitions (PIXEL_EOL_BIT, PIXEL_EOF_BIT, CORNER_EOF_BIT).
+// (an offered pixel holds until it is taken) and takes corner records. stdout gets
+// "start C" as each frame's first pixel is taken and "C PAYLOAD" for each corner record, its
+// payload in hexadecimal, C the cycle of the transfer counted from 0 at the release of reset,
+// as Amaranth's simulator counts the cycles of a simulation. The framing bits come from the
+// Python layouts as -D definitions (PIXEL_EOL_BIT, PIXEL_EOF_BIT, CORNER_EOF_BIT).
 
 #include "Vnetlist.h"
 #include "verilated.h"
@@ -100,8 +101,11 @@ int main(int argc, char** argv) {
         const bool took_pixel = offered && top->i_ready;
         const bool took_corner = top->corners_valid && top->corners_ready;
         bool eof = false;
+        if (took_pixel && next == 0)
+            std::printf("start %llu\n", static_cast<unsigned long long>(cycle));
         if (took_corner) {
             const auto& p = top->corners_payload;
+            std::printf("%llu ", static_cast<unsigned long long>(cycle));
             for (std::size_t i = words; i-- > 0;) std::printf("%08x", static_cast<unsigned>(p[i]));
             std::printf("\n");
             eof = (p[CORNER_EOF_BIT / 32] >> (CORNER_EOF_BIT % 32)) & 1;
@@ -113,10 +117,8 @@ int main(int argc, char** argv) {
             offered = false;
             ++next;
         }
-        if (eof) {
-            std::printf("closed %llu\n", static_cast<unsigned long long>(cycle));
+        if (eof)
             ++closed;
-        }
         idle = took_pixel || took_corner ? 0 : idle + 1;
         if (idle > idle_limit) {
             std::fprintf(stderr, "no transfer for %llu cycles at cycle %llu: frame %zu, "

@@ -3,8 +3,9 @@
 The RTL simulations check the design Amaranth describes; this checks what Yosys makes of it
 for a board: DSP inference and register folding, block RAM and distributed RAM mapping,
 flip-flop initial values, LUT mapping. Either the detector alone or the whole UART board top
-(:class:`~harris_fpga.serial.top.SerialDetector`) is synthesised with the board's
-``synth_ice40``/``synth_ecp5`` options and its DSP and memory choices, written out with
+(:class:`~harris_fpga.serial.top.SerialDetector`) is elaborated for the board's platform
+(so that its fabric's primitives are instances, as in the build), synthesised with the board's
+``synth_ice40``/``synth_ecp5`` options and its fabric's choices, written out with
 ``write_verilog``, and compiled by Verilator together with Yosys's own models of the cells
 (``ice40/cells_sim.v``, ``ecp5/cells_sim.v`` from the YoWASP share folder; for the two ECP5
 blocks Yosys ships only as black boxes, :mod:`.ecp5_models`) and a small harness:
@@ -37,6 +38,7 @@ from ..gateware.layouts import Corner, Pixel
 from ..gateware.threshold import THRESHOLD
 from ..serial.top import SerialDetector
 from ..sim.toolchain import STREAM_DRIVE, find_verilator
+from . import platform_family
 from .ecp5_models import ecp5_models
 from .netlist import read_netlist
 from .toolchain import use_yowasp_where_missing
@@ -119,7 +121,7 @@ def _yosys():
     return os.environ.get("YOSYS", "yosys")
 
 
-def synthesize_netlist(top, *, family, synth_opts=(), out_dir):
+def synthesize_netlist(top, *, platform, synth_opts=(), out_dir):
     """Synthesise any component as a board's synthesis maps it, as the module ``netlist``.
 
     Parameters
@@ -127,8 +129,9 @@ def synthesize_netlist(top, *, family, synth_opts=(), out_dir):
     top : Elaboratable
         The top of the netlist; its ports (and ``clk``, ``rst`` for an implicit ``sync``
         domain) are the module's.
-    family : str
-        ``"ice40"`` or ``"ecp5"``.
+    platform : amaranth.build.Platform
+        The board's platform, an iCE40 or an ECP5 one: its family picks the synthesis, and
+        the design is elaborated for it, as the build elaborates it.
     synth_opts : sequence of str
         The board's extra ``synth_*`` options.
     out_dir : path-like
@@ -145,12 +148,11 @@ def synthesize_netlist(top, *, family, synth_opts=(), out_dir):
     subprocess.CalledProcessError
         If Yosys fails.
     """
-    if family not in _SYNTH:
-        raise ValueError(f"family must be one of {', '.join(_SYNTH)}, not {family!r}")
+    family = platform_family(platform)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     started = time.perf_counter()
-    (out / "netlist.il").write_text(rtlil.convert(top, name="netlist"))
+    (out / "netlist.il").write_text(rtlil.convert(top, name="netlist", platform=platform))
     script = "; ".join([
         "read_rtlil netlist.il",
         " ".join([_SYNTH[family], *synth_opts, "-top netlist"]),
@@ -165,15 +167,15 @@ def synthesize_netlist(top, *, family, synth_opts=(), out_dir):
     return time.perf_counter() - started
 
 
-def synthesize(design, *, family, synth_opts=(), out_dir):
+def synthesize(design, *, platform, synth_opts=(), out_dir):
     """Synthesise a board's design (:func:`synthesize_netlist`), ready to simulate.
 
     Parameters
     ----------
     design : HarrisDetector or SerialDetector
-        Built as the board builds it: the detector with its DSP budget, multiplier and line
-        memory, or the whole UART board top with the board's clock, baud and receive buffer.
-    family, synth_opts, out_dir
+        Built as the board builds it: the detector with the board's fabric, or the whole UART
+        board top with the board's clock and baud too.
+    platform, synth_opts, out_dir
         As :func:`synthesize_netlist` takes them.
 
     Returns
@@ -186,8 +188,9 @@ def synthesize(design, *, family, synth_opts=(), out_dir):
         top, kind = _DetectorTop(design), DetectorNetlist
     else:
         raise TypeError(f"design must be a HarrisDetector or a SerialDetector, not {design!r}")
-    synth_s = synthesize_netlist(top, family=family, synth_opts=synth_opts, out_dir=out_dir)
-    return kind(out_dir, family, design, synth_s=synth_s)
+    synth_s = synthesize_netlist(top, platform=platform, synth_opts=synth_opts,
+                                 out_dir=out_dir)
+    return kind(out_dir, platform_family(platform), design, synth_s=synth_s)
 
 
 class GateLevelNetlist:
@@ -284,14 +287,18 @@ class GateLevelNetlist:
 
 
 class GateLevelFrame(NamedTuple):
-    """One frame out of the detector's netlist."""
+    """One frame out of the detector's netlist, its cycles counted as
+    :class:`~harris_fpga.sim.result.SimResult` counts them, from its first pixel taken.
+    """
 
     #: N×5 int64 (x, y, score, dx, dy) of the corner records, in the order they came out (the
     #: columns of :data:`harris_fpga.model.CORNER_FIELDS`).
     corners: np.ndarray
+    #: N int64: the cycle of each corner record.
+    corner_cycles: np.ndarray
     #: The frame's threshold, from its closing record.
     threshold: int
-    #: Clock cycles from reset release to the closing record.
+    #: Clock cycles from the frame's first pixel taken to its closing record, both counted.
     cycles: int
 
 
@@ -335,23 +342,27 @@ class DetectorNetlist(GateLevelNetlist):
             path.write_bytes(b"".join(gray.tobytes() for gray in grays))
             stdout, seconds = self._simulate([path, *arguments])
         layout = Corner.as_shape()
-        results, records = [], []
+        results, records, starts = [], [], []
         for line in stdout.split("\n")[:-1]:
-            if line.startswith("closed "):
-                *_, last = records
-                records = np.array(records[:-1], dtype=np.int64).reshape(-1, 7)
-                gray = grays[len(results)]
-                if (last[5], last[6], *last[:2]) != (0, 1, gray.shape[1] - 1, gray.shape[0] - 1) \
-                        or np.any(records[:, 6]) or not np.all(records[:, 5]):
-                    raise RuntimeError(f"the netlist's corner stream does not close frame "
-                                       f"{len(results)} with one record at its last pixel")
-                results.append(GateLevelFrame(records[:, :5], int(last[2]),
-                                              int(line.split()[1])))
-                records = []
+            cycle, word = line.split()
+            if cycle == "start":
+                starts.append(int(word))
                 continue
-            record = layout.from_bits(int(line, 16))
+            record = layout.from_bits(int(word, 16))
             records.append([record.x, record.y, record.score, record.dx, record.dy,
-                            record.corner, record.eof])
+                            record.corner, record.eof, int(cycle)])
+            if not record.eof:
+                continue
+            *corners, last = records
+            corners = np.array(corners, dtype=np.int64).reshape(-1, 8)
+            gray, start = grays[len(results)], starts[len(results)]
+            if (last[5], *last[:2]) != (0, gray.shape[1] - 1, gray.shape[0] - 1) \
+                    or np.any(corners[:, 6]) or not np.all(corners[:, 5]):
+                raise RuntimeError(f"the netlist's corner stream does not close frame "
+                                   f"{len(results)} with one record at its last pixel")
+            results.append(GateLevelFrame(corners[:, :5], corners[:, 7] - start, int(last[2]),
+                                          last[7] - start + 1))
+            records = []
         return results, seconds
 
 

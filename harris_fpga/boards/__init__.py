@@ -26,10 +26,10 @@ def board_design(name):
 
     Returns
     -------
-    (str, SerialDetector, tuple of str)
-        The FPGA family (``"ice40"``, ``"ecp5"``), the design inside the board's pins and PLL,
-        and the board's extra ``synth_*`` options.
+    (amaranth.build.Platform, SerialDetector, tuple of str)
+        The board's platform, which the design is elaborated for, the design inside the
+        board's pins and PLL, and the board's extra ``synth_*`` options.
     """
     module = importlib.import_module(f"{__name__}.{name}")
     platform, top, _config, _ = module.make_top(board_args(name))
-    return platform.family.lower(), top.link, tuple(module.SYNTH_OPTS)
+    return platform, top.link, tuple(module.SYNTH_OPTS)

@@ -19,6 +19,7 @@ from ..config import HarrisConfig
 from ..bitstream import BoardTop, board_main, detector_config
 from ..bitstream.clocks import ice40_pll, pll_domain
 from ..serial.top import SerialDetector
+from .fabrics import ICE40_UP5K
 
 #: Defaults: 1024-pixel lines, the 3×3 window, 3 Mbaud (the FT2232H runs it reliably) and a
 #: 48 MHz core clock (12 MHz × 4, an exact 16 clocks per bit), at which the build meets timing
@@ -35,13 +36,6 @@ from ..serial.top import SerialDetector
 #: RAM: the sub-pixel unit's six lines of scores alone would take 48.
 DEFAULTS = dict(max_width=1024, gaussian=3, clock_mhz=48.0, baud=3_000_000,
                 seeds=(3, 4, 8, 5, 1, 2), cell=0, per_cell=1, subpixel=False, budget_unit=False)
-
-#: SB_MAC16 blocks on the UP5K.
-DSPS = 8
-
-#: How this board builds the detector: the UP5K's 8 DSP blocks, the rest of the squares from
-#: logic; Yosys folds the core's multiplier registers into the blocks.
-DETECTOR = dict(dsp_multipliers=DSPS)
 
 #: Multipliers on the DSPs, and abc9's flip-flop-aware mapping, which packs into fewer logic
 #: cells than without it.
@@ -66,7 +60,7 @@ class ICEBreakerTop(Elaboratable):
     def __init__(self, *, config: HarrisConfig, clock_hz: float, baud: int):
         self.pll = ice40_pll(12e6, clock_hz)
         self.link = SerialDetector(config=config, clk_freq=self.pll.f_out, baud=baud,
-                                   **DETECTOR)
+                                   fabric=ICE40_UP5K)
 
     def elaborate(self, platform):
         m = Module()

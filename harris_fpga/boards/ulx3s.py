@@ -19,8 +19,8 @@ from amaranth_boards.ulx3s import (ULX3S_12F_Platform, ULX3S_25F_Platform, ULX3S
 from ..config import HarrisConfig
 from ..bitstream import BoardTop, board_main, detector_config
 from ..bitstream.clocks import ecp5_pll, pll_domain
-from ..bitstream.ecp5 import ECP5DistributedFIFO, ECP5LineMemory, ECP5Multiplier
 from ..serial.top import SerialDetector
+from .fabrics import ECP5
 
 #: Variant → platform.
 VARIANTS = {
@@ -38,15 +38,6 @@ DEFAULT_VARIANT = "85F"
 #: placement seed 1, at 151.35 MHz; seeds 2 and 3 reach 143.27 and 144.93 (docs/timing.md).
 DEFAULTS = dict(max_width=1920, gaussian=5, clock_mhz=150.0, baud=3_000_000, seeds=(1, 3, 2),
                 cell=32, per_cell=8, subpixel=True, budget_unit=True)
-
-#: How this board builds the detector: Yosys maps neither a multiplier's registers nor a block
-#: RAM's output register into the ECP5's blocks, so the multipliers and line memories are
-#: instantiated with them; the windows' zeroing is logic after their registers, since an ECP5
-#: flip-flop's synchronous reset overrides its enable (`PixelManagementUnit`); and the line
-#: buffers write their columns back from registers, since their block RAMs lie across the
-#: device (`StreamBuffer`).
-DETECTOR = dict(multiplier=ECP5Multiplier, line_memory=ECP5LineMemory, registered_mask=False,
-                registered_write=True)
 
 #: synth_ecp5 as it comes: it maps the memories that remain (the receive buffer) and the
 #: logic; the DSP blocks and line memories are already instances.
@@ -66,10 +57,8 @@ class ULX3STop(Elaboratable):
 
     def __init__(self, *, config: HarrisConfig, clock_hz: float, baud: int):
         self.pll = ecp5_pll(25e6, clock_hz)
-        # The receive buffer in distributed RAM: a block RAM's unregistered output is too slow
-        # for the clock.
         self.link = SerialDetector(config=config, clk_freq=self.pll.f_out, baud=baud,
-                                   rx_buffer=ECP5DistributedFIFO, **DETECTOR)
+                                   fabric=ECP5)
 
     def elaborate(self, platform):
         m = Module()

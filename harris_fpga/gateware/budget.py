@@ -5,8 +5,8 @@ from amaranth.lib import data, stream, wiring
 from amaranth.lib.wiring import In, Out
 
 from .. import fixedpoint as fx
+from .fabric import Fabric, check_fabric
 from .layouts import Corner
-from .line_memory import LineMemory
 from .stream import datapath
 from .threshold import THRESHOLD
 
@@ -99,11 +99,16 @@ class CornerBudget(wiring.Component):
     :func:`harris_fpga.model.budget_threshold` from the scores of the frame before.
 
     The kept scores are counted in a block RAM of :data:`~harris_fpga.fixedpoint.HIST_BINS`
-    saturating 16-bit bins as they pass (made by ``line_memory``, whose ``latency`` the
-    counting and the scan follow). When the next frame asks (``request``), the bins are
+    saturating 16-bit bins as they pass. When the next frame asks (``request``), the bins are
     read from the top down, and cleared, until their sum reaches the target; the answer comes
     on ``next``. A frame's first request after reset has no frame before it and gets its own
     threshold, as does a request with target 0.
+
+    Parameters
+    ----------
+    fabric : Fabric
+        Makes the bins' memory (:attr:`~.fabric.Fabric.line_memory`), whose ``latency`` the
+        counting and the scan follow.
 
     Attributes
     ----------
@@ -115,10 +120,9 @@ class CornerBudget(wiring.Component):
         The frame's threshold, one per request.
     """
 
-    def __init__(self, *, line_memory=LineMemory):
-        if not callable(line_memory):
-            raise TypeError(f"Line memory must be a class or a factory, not {line_memory!r}")
-        self._line_memory = line_memory
+    def __init__(self, *, fabric=Fabric()):
+        check_fabric(fabric)
+        self._fabric = fabric
         super().__init__({
             "i": In(stream.Signature(Corner)),
             "o": Out(stream.Signature(Corner)),
@@ -127,12 +131,17 @@ class CornerBudget(wiring.Component):
         })
         datapath(self.o)
 
+    @property
+    def fabric(self):
+        """The fabric it is built for."""
+        return self._fabric
+
     def elaborate(self, platform):
         # Counting runs at a corner per clock: a pipeline finds each score's bin and reads the
         # bin; the count comes out of the memory `lat` clocks later, is registered with the
         # increments the read missed forwarded, and is written back + 1 the clock after.
         m = Module()
-        m.submodules.hist = hist = self._line_memory(fx.HIST_COUNT, fx.HIST_BINS)
+        m.submodules.hist = hist = self._fabric.line_memory(fx.HIST_COUNT, fx.HIST_BINS)
         lat = hist.latency
         top = (1 << fx.HIST_COUNT.width) - 1
 

@@ -8,11 +8,10 @@ from .. import fixedpoint as fx
 from ..config import HarrisConfig
 from .budget import CornerBudget
 from .corner_stream import CornerStream
+from .fabric import Fabric, check_fabric
 from .gaussian import Gaussian
 from .harris import HarrisExtractor
 from .layouts import Corner, Pixel, carry_taps, tap_layout
-from .line_memory import LineMemory
-from .multiplier import PipelinedMultiplier
 from .nms import NonMaxSuppression
 from .pmu import PixelManagementUnit
 from .selection import GridSelection
@@ -39,26 +38,14 @@ class HarrisDetector(wiring.Component):
         Its elaboration parameters (``max_width``, ``gaussian``, ``k``, ``cell``,
         ``per_cell``, ``subpixel``, ``budget_unit``) are fixed here; the run-time ones are only
         the model's defaults, the hardware takes the ports.
+    fabric : Fabric
+        How the FPGA's fabric builds it (:class:`~.fabric.Fabric`: its multipliers and
+        memories, its DSP limit, the registers it needs), passed to every stage; the corners
+        are the same on every fabric, their cycles follow its latencies. ``Fabric()``, the
+        default, is the generic one.
     taps : bool
         Also output every stage of every pixel on ``pixels`` (for simulation and tests; it
         widens the suppression line buffers to hold them).
-    dsp_multipliers : int or None
-        How many of the detector's :meth:`multipliers` may be DSP multipliers; the rest are
-        squares built from logic. None puts no limit. The iCE40 UP5K has 8.
-    multiplier : type
-        The class of the DSP multipliers: :class:`~.multiplier.PipelinedMultiplier` (plain
-        ``*`` between registers, the default) or a board's own with its ports and latency.
-    line_memory : callable
-        Makes the lines of the line buffers: :class:`~.line_memory.LineMemory` (the default)
-        or a board's own with its ports and a ``latency``.
-    registered_mask : bool
-        Whether the windows' zeroing outside the line is registered with their items (the
-        default) or logic after them (see :class:`~.pmu.PixelManagementUnit`); the corners
-        are the same.
-    registered_write : bool
-        Whether the line buffers write their columns back from registers (see
-        :class:`~.stream_buffer.StreamBuffer`; the sub-pixel unit's always do); the corners
-        are the same.
 
     Attributes
     ----------
@@ -76,37 +63,22 @@ class HarrisDetector(wiring.Component):
         Every stage of every pixel, in raster order.
     """
 
-    def __init__(self, config=HarrisConfig(), *, taps=False, dsp_multipliers=None,
-                 multiplier=PipelinedMultiplier, line_memory=LineMemory, registered_mask=True,
-                 registered_write=False):
+    def __init__(self, config=HarrisConfig(), *, fabric=Fabric(), taps=False):
         if not isinstance(config, HarrisConfig):
             raise TypeError(f"Configuration must be a HarrisConfig, not {config!r}")
+        check_fabric(fabric)
         if not isinstance(taps, bool):
             raise TypeError(f"Taps must be a bool, not {taps!r}")
         total = self.multipliers(config)
         squares = 2 * (2 * config.radius + 1)
-        if dsp_multipliers is not None:
-            if not isinstance(dsp_multipliers, int):
-                raise TypeError(f"DSP multiplier count must be an integer or None, "
-                                f"not {dsp_multipliers!r}")
-            if dsp_multipliers < total - squares:
-                raise ValueError(f"DSP multiplier count must be at least {total - squares} "
-                                 f"for a {config.gaussian}×{config.gaussian} window, "
-                                 f"not {dsp_multipliers!r}")
+        dsps = fabric.dsp_multipliers
+        if dsps is not None and dsps < total - squares:
+            raise ValueError(f"The fabric's DSP multipliers must be at least {total - squares} "
+                             f"for a {config.gaussian}×{config.gaussian} window, not {dsps!r}")
         self._config = config
+        self._fabric = fabric
         self._taps = taps
-        if not callable(multiplier) or not callable(line_memory):
-            raise TypeError(f"Multiplier and line memory must be classes or factories, not "
-                            f"{multiplier!r} and {line_memory!r}")
-        if not isinstance(registered_mask, bool):
-            raise TypeError(f"Registered mask must be a bool, not {registered_mask!r}")
-        self._registered_mask = registered_mask
-        if not isinstance(registered_write, bool):
-            raise TypeError(f"Registered write must be a bool, not {registered_write!r}")
-        self._registered_write = registered_write
-        self._lut_squares = 0 if dsp_multipliers is None else max(0, total - dsp_multipliers)
-        self._multiplier = multiplier
-        self._line_memory = line_memory
+        self._lut_squares = 0 if dsps is None else max(0, total - dsps)
         members = {
             "i": In(stream.Signature(Pixel)),
             "threshold": In(THRESHOLD),
@@ -129,6 +101,11 @@ class HarrisDetector(wiring.Component):
     def config(self):
         """The detector's parameters."""
         return self._config
+
+    @property
+    def fabric(self):
+        """How the FPGA's fabric builds it."""
+        return self._fabric
 
     @property
     def lut_squares(self):
@@ -158,23 +135,22 @@ class HarrisDetector(wiring.Component):
         """
         cfg = self._config
         taps = self._taps
+        fabric = self._fabric
         rows = 2 * cfg.radius + 1                # gradient rows per column
         units = {}
         # The frame gate (see elaborate) offers no pixel while a frame is in the pipeline, so the
         # line buffers' inputs need not wait for their flushes.
         units["stream_buffer"] = StreamBuffer(fx.GRAY, rows=rows + 2, max_width=cfg.max_width,
-                                              line_memory=self._line_memory, gated=False,
-                                              registered_write=self._registered_write)
+                                              gated=False, fabric=fabric)
         units["pmu"] = PixelManagementUnit(column_layout(fx.GRAY, rows + 2), cols=3,
-                                           registered_mask=self._registered_mask)
+                                           fabric=fabric)
         units["xy_gradient"] = grad = XYGradient(rows=rows, taps=taps)
         units["square"] = sq = Square(grad.output_layout, rows=rows,
-                                      lut_squares=self._lut_squares, taps=taps,
-                                      multiplier=self._multiplier)
+                                      lut_squares=self._lut_squares, taps=taps, fabric=fabric)
         units["gaussian"] = gauss = Gaussian(sq.output_layout, size=cfg.gaussian, taps=taps,
-                                             registered_mask=self._registered_mask)
+                                             fabric=fabric)
         units["harris"] = harris = HarrisExtractor(gauss.output_layout, config=cfg, taps=taps,
-                                                   multiplier=self._multiplier)
+                                                   fabric=fabric)
         last = harris
         if cfg.subpixel:
             # The sub-pixel unit's line buffers spread the pipeline over more of the device:
@@ -185,12 +161,10 @@ class HarrisDetector(wiring.Component):
             # buffer, 3.7 to 4.1 ns into the sub-pixel unit's).
             units["harris_skid"] = SkidBuffer(framed(harris.output_layout))
             units["subpixel"] = last = SubPixel(harris.output_layout, max_width=cfg.max_width,
-                                                line_memory=self._line_memory, gated=False,
-                                                registered_mask=self._registered_mask)
+                                                gated=False, fabric=fabric)
             units["subpixel_skid"] = SkidBuffer(framed(last.output_layout))
         units["nms"] = last = NonMaxSuppression(last.output_layout, max_width=cfg.max_width,
-                                                line_memory=self._line_memory, gated=False,
-                                                registered_write=self._registered_write)
+                                                gated=False, fabric=fabric)
         units["threshold"] = thr = ThresholdingUnit(last.output_layout)
         # The pipeline's ready, which every stage's registers are enabled by, is one
         # flip-flop: the ready of a skid buffer after the thresholding unit. A ready worked
@@ -219,7 +193,7 @@ class HarrisDetector(wiring.Component):
             m.submodules.selection = cs = GridSelection(thr.output_layout,
                                                         max_width=cfg.max_width, cell=cfg.cell,
                                                         per_cell=cfg.per_cell,
-                                                        line_memory=self._line_memory)
+                                                        fabric=self._fabric)
         else:
             m.submodules.corner_stream = cs = CornerStream(thr.output_layout)
         out = cs.o
@@ -231,7 +205,7 @@ class HarrisDetector(wiring.Component):
             wiring.connect(m, out, corner_skid.i)
             out = corner_skid.o
         if cfg.budget_unit:
-            m.submodules.budget = budget = CornerBudget(line_memory=self._line_memory)
+            m.submodules.budget = budget = CornerBudget(fabric=self._fabric)
             wiring.connect(m, out, budget.i)
             out = budget.o
         wiring.connect(m, wiring.flipped(self.corners), out)

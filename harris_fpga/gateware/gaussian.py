@@ -5,6 +5,7 @@ from amaranth.lib import data, wiring
 
 from .. import fixedpoint as fx
 from .arith import shifted_terms, sum_stages, tree_depth
+from .fabric import Fabric, check_fabric
 from .layouts import carry_taps, check_layout, taps_layout
 from .pmu import PixelManagementUnit
 from .stream import REGISTER, Latency, Stage, datapath, framed_stream, stage
@@ -32,6 +33,17 @@ class Gaussian(Stage):
     totals floor-shifted as they are registered. Both sums are exact; the
     single floor shift is :func:`fixedpoint.g_shift`.
 
+    Parameters
+    ----------
+    input_layout : Layout
+        Square.output_layout.
+    size : int
+        3 or 5.
+    taps : bool
+    fabric : Fabric
+        Where the window zeroes its columns outside the line (see
+        :class:`~.pmu.PixelManagementUnit`); the sums are the same.
+
     Attributes
     ----------
     i : In(stream.Signature(framed(Square.output_layout)))
@@ -39,7 +51,7 @@ class Gaussian(Stage):
         ``{gxx, gyy: u15, gxy: s16, taps: {gray, ix, iy, ixx, iyy, ixy}}``.
     """
 
-    def __init__(self, input_layout, *, size, taps=False, registered_mask=True):
+    def __init__(self, input_layout, *, size, taps=False, fabric=Fabric()):
         if not isinstance(size, int):
             raise TypeError(f"Gaussian size must be an integer, not {size!r}")
         if size not in (3, 5):
@@ -49,10 +61,9 @@ class Gaussian(Stage):
         check_layout(input_layout, {
             "ixx": data.ArrayLayout(fx.SQUARE, size), "iyy": data.ArrayLayout(fx.SQUARE, size),
             "ixy": data.ArrayLayout(fx.CROSS, size), "taps": taps_layout("ixx", taps)})
-        if not isinstance(registered_mask, bool):
-            raise TypeError(f"Registered mask must be a bool, not {registered_mask!r}")
+        check_fabric(fabric)
         self._size = size
-        self._registered_mask = registered_mask
+        self._fabric = fabric
         weight = sum(fx.binomial(size))
         tap_fields = taps_layout("gxx", taps)
         self._taps_layout = tap_fields
@@ -69,6 +80,11 @@ class Gaussian(Stage):
     def size(self):
         """Window size, 3 or 5."""
         return self._size
+
+    @property
+    def fabric(self):
+        """The fabric it is built for."""
+        return self._fabric
 
     @staticmethod
     def window_latency(size):
@@ -108,10 +124,10 @@ class Gaussian(Stage):
 
         # Horizontal pass over a window of vertical sums.
         m.submodules.pmu = pmu = PixelManagementUnit(self._vsum_layout, cols=self._size,
-                                                     registered_mask=self._registered_mask)
+                                                     fabric=self._fabric)
         wiring.connect(m, vsum, pmu.i)
-        # The window, zeroed outside the line (in the unit's registers, or with
-        # `registered_mask` clear by logic after them), is registered before it is summed as
+        # The window, zeroed outside the line (in the unit's registers, or where the fabric
+        # asks by logic after them), is registered before it is summed as
         # the sums of its neighbouring pairs: a binomial kernel is the one a size smaller
         # applied to those, [1 2 1] to (a, b, c) being [1 1] to (a + b, b + c). Each pair is
         # one carry chain, and [1 2 1] is then two terms, not three.

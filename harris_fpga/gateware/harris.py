@@ -6,8 +6,8 @@ from amaranth.lib import data
 from .. import fixedpoint as fx
 from ..config import HarrisConfig
 from .arith import Minus, shifted_terms, sum_stages, tree_depth
+from .fabric import Fabric, check_fabric
 from .layouts import carry_taps, check_layout, taps_layout
-from .multiplier import PipelinedMultiplier
 from .stream import Latency, Stage, register, stage
 
 __all__ = ["HarrisExtractor"]
@@ -42,9 +42,9 @@ class HarrisExtractor(Stage):
         Gaussian.output_layout.
     config : HarrisConfig
     taps : bool
-    multiplier : type
-        The multipliers' class (:class:`~.multiplier.PipelinedMultiplier` or a board's own,
-        of the same latency).
+    fabric : Fabric
+        Makes the multipliers (:attr:`~.fabric.Fabric.multiplier`), which must take two
+        clocks.
 
     Attributes
     ----------
@@ -53,18 +53,19 @@ class HarrisExtractor(Stage):
     """
 
     def __init__(self, input_layout, *, config=HarrisConfig(), taps=False,
-                 multiplier=PipelinedMultiplier):
+                 fabric=Fabric()):
         if not isinstance(config, HarrisConfig):
             raise TypeError(f"Configuration must be a HarrisConfig, not {config!r}")
         if not isinstance(taps, bool):
             raise TypeError(f"Taps must be a bool, not {taps!r}")
         check_layout(input_layout, {"gxx": fx.G_DIAG, "gyy": fx.G_DIAG, "gxy": fx.G_CROSS,
                                     "taps": taps_layout("gxx", taps)})
-        if getattr(multiplier, "latency", None) != 2:
-            raise ValueError(f"Multiplier latency must be 2, not "
-                             f"{getattr(multiplier, 'latency', None)!r}")
+        check_fabric(fabric)
+        latency = getattr(fabric.multiplier, "latency", None)
+        if latency != 2:
+            raise ValueError(f"Multiplier latency must be 2, not {latency!r}")
         self._config = config
-        self._multiplier = multiplier
+        self._fabric = fabric
         carried = taps_layout("score", taps)
         self._taps_layout = carried
         self._tt_max = (2 * fx.G_DIAG_MAX) ** 2
@@ -75,6 +76,11 @@ class HarrisExtractor(Stage):
     def config(self):
         """The detector's parameters; only ``k`` matters here."""
         return self._config
+
+    @property
+    def fabric(self):
+        """The fabric it is built for."""
+        return self._fabric
 
     @staticmethod
     def score_latency(config):
@@ -92,7 +98,7 @@ class HarrisExtractor(Stage):
         cfg = self._config
 
         def product(name, a, b, shape):
-            unit = self._multiplier(a.shape(), b.shape(), shape)
+            unit = self._fabric.multiplier(a.shape(), b.shape(), shape)
             m.submodules[name] = unit
             m.d.comb += [unit.a.eq(a), unit.b.eq(b), unit.en.eq(advance)]
             return unit.p

@@ -4,13 +4,13 @@
 port whose word comes out ``latency`` enabled clocks after its address. Every synthesis tool
 maps it to block RAM. Where a block RAM's own output register is needed for speed (an ECP5
 DP16KD takes 5.8 ns from its clock to an unregistered output, almost a whole 150 MHz cycle,
-and Yosys cannot infer that register), a board passes its own class with the same ports and a
-longer latency to :class:`~harris_fpga.gateware.core.HarrisDetector` as ``line_memory``; the
-line buffer follows the latency it declares. The core never imports board code.
+and Yosys cannot infer that register), a fabric makes its own class with the same ports and a
+longer latency (:attr:`~harris_fpga.gateware.fabric.Fabric.line_memory`); the line buffer
+follows the latency it declares. The core never imports board code.
 
 A memory wide enough to take dozens of block RAMs spans the device; :class:`RegisteredInputs`
 puts a register on each of its inputs, so that the logic that picks them need not reach every
-block in the same clock.
+block in the same clock (the grid selection's banks, where the fabric asks for it).
 
 What the read returns when it meets a write to the same word in the same clock differs from
 one block RAM to the next; the line buffer never relies on it.

@@ -6,9 +6,8 @@ that shape in plain Amaranth: operand registers, ``*``, a product register, all 
 and held by one enable, which is what iCE40 synthesis folds into an ``SB_MAC16`` (``A_REG``,
 ``B_REG`` and its output register; the hold becomes ``AHOLD``, ``BHOLD`` and ``OHOLD``).
 Synthesis that cannot fold registers into its multipliers (Yosys maps an ECP5 ``*`` to a
-combinational ``MULT18X18D``) gets a board's own class with the same ports and latency, passed
-to :class:`~harris_fpga.gateware.core.HarrisDetector` as ``multiplier``; the core never imports
-board code.
+combinational ``MULT18X18D``) gets a class of its own with the same ports and latency
+(:attr:`~harris_fpga.gateware.fabric.Fabric.multiplier`); the core never imports board code.
 """
 
 from amaranth.hdl import Module, Shape, Signal

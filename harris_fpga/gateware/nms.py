@@ -4,8 +4,8 @@ from amaranth.hdl import Cat, Module, Mux, Signal, unsigned
 from amaranth.lib import data, wiring
 
 from .. import fixedpoint as fx
+from .fabric import Fabric, check_fabric
 from .layouts import check_layout
-from .line_memory import LineMemory
 from .pmu import PixelManagementUnit
 from .stream import Latency, Stage, register, stage
 from .stream_buffer import StreamBuffer, column_layout
@@ -40,11 +40,12 @@ class NonMaxSuppression(Stage):
     ----------
     input_layout : Layout
     max_width : int
-    line_memory : callable
-        Makes the buffers' lines (see :class:`~.stream_buffer.StreamBuffer`).
-    gated, registered_write : bool
-        Whether the input waits while its line buffer flushes, and whether the buffer writes
-        its columns back from a register (see :class:`~.stream_buffer.StreamBuffer`).
+    gated : bool
+        Whether the input waits while its line buffer flushes (see
+        :class:`~.stream_buffer.StreamBuffer`).
+    fabric : Fabric
+        Makes the line buffer (see :class:`~.stream_buffer.StreamBuffer`) and the line of
+        answers (:attr:`~.fabric.Fabric.line_memory`).
 
     Attributes
     ----------
@@ -52,24 +53,24 @@ class NonMaxSuppression(Stage):
     o : Out(stream.Signature(framed({score: s32, is_max: 1, …, taps})))
     """
 
-    def __init__(self, input_layout, *, max_width, line_memory=LineMemory, gated=True,
-                 registered_write=False):
+    def __init__(self, input_layout, *, max_width, gated=True, fabric=Fabric()):
         check_layout(input_layout, {"score": fx.SCORE, "taps": None})
         if not isinstance(max_width, int):
             raise TypeError(f"Maximum width must be an integer, not {max_width!r}")
         if max_width < 1:
             raise ValueError(f"Maximum width must be a positive integer, not {max_width!r}")
+        check_fabric(fabric)
         self._input_layout = input_layout
         self._max_width = max_width
+        self._fabric = fabric
         taps = input_layout["taps"].shape
         # The fields passed on beside the taps, which keep their place last.
         self._passed = {name: input_layout[name].shape for name, _ in input_layout
                         if name not in ("score", "taps")}
         self._lines = StreamBuffer(input_layout, rows=2, lag=1, max_width=max_width,
-                                   line_memory=line_memory, gated=gated,
-                                   registered_write=registered_write)
+                                   gated=gated, fabric=fabric)
         # Each pixel's answers for the row below.
-        self._answers = line_memory(unsigned(len(_DOWN)), max_width)
+        self._answers = fabric.line_memory(unsigned(len(_DOWN)), max_width)
         self._compared_layout = data.StructLayout({
             "score": fx.SCORE, **self._passed, "taps": taps, "x": range(max_width),
             # The column the answers' read is for: x + 1, or 0 after the line's last pixel.
@@ -85,6 +86,11 @@ class NonMaxSuppression(Stage):
     def max_width(self):
         """Longest line held."""
         return self._max_width
+
+    @property
+    def fabric(self):
+        """The fabric it is built for."""
+        return self._fabric
 
     @property
     def latency(self):
@@ -105,7 +111,8 @@ class NonMaxSuppression(Stage):
         m = Module()
         m.submodules.lines = lines = self._lines
         m.submodules.pmu = pmu = PixelManagementUnit(column_layout(self._input_layout, 2),
-                                                     cols=3, zero_outside=False)
+                                                     cols=3, zero_outside=False,
+                                                     fabric=self._fabric)
         m.submodules.answers = answers = self._answers
         wiring.connect(m, wiring.flipped(self.i), lines.i)
         wiring.connect(m, lines.o, pmu.i)

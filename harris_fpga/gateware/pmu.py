@@ -3,6 +3,7 @@
 from amaranth.hdl import Cat, Const, Module, Mux, Shape, Signal, unsigned
 from amaranth.lib import data
 
+from .fabric import Fabric, check_fabric
 from .layouts import check_shape
 from .stream import REGISTER, Latency, Stage
 
@@ -30,19 +31,19 @@ class PixelManagementUnit(Stage):
     zero_outside : bool
         Whether columns outside the line read as zero (a consumer that only looks at
         ``col_ok`` saves the logic).
-    registered_flush : bool
+    flush_from_flip_flop : bool
         Whether "an end of frame is right of the centre and the newest item ends a line",
         from which the unit decides to shift on its own, is kept in a flip-flop, so that the
         shift's enable is a gate of flip-flops (for a wide window, whose enable reaches many
         of them; a 150 MHz ULX3S build stopped on the sub-pixel unit's, decoded from the
         items' flags, 7.4 ns).
-    registered_mask : bool
+    fabric : Fabric
         Whether those columns are zeroed into registers as the items shift, so that the
-        window's consumers read flip-flops (the iCE40, where Yosys folds the zeroing into
-        the flip-flops' reset), or by logic after the shift register (the ECP5, whose
-        flip-flops take a synchronous reset only over their enable: Yosys gates the zeroing
-        with the step, and a 150 MHz ULX3S build stopped on the pipeline's ready into that
-        reset, 7.26 ns). The window is the same either way.
+        window's consumers read flip-flops, or by logic after the shift register
+        (:attr:`~.fabric.Fabric.mask_after_window_registers`: on the ECP5, whose flip-flops
+        take a synchronous reset only over their enable, a 150 MHz ULX3S build stopped on the
+        pipeline's ready into the zeroing's reset, 7.26 ns). The window is the same either
+        way.
 
     Attributes
     ----------
@@ -52,8 +53,8 @@ class PixelManagementUnit(Stage):
         ``col_ok`` clear (and read as zero, with ``zero_outside``).
     """
 
-    def __init__(self, shape, *, cols, zero_outside=True, registered_mask=True,
-                 registered_flush=False):
+    def __init__(self, shape, *, cols, zero_outside=True, flush_from_flip_flop=False,
+                 fabric=Fabric()):
         check_shape(shape)
         if not isinstance(cols, int):
             raise TypeError(f"Column count must be an integer, not {cols!r}")
@@ -61,15 +62,15 @@ class PixelManagementUnit(Stage):
             raise ValueError(f"Column count must be an odd integer of at least 3, not {cols!r}")
         if not isinstance(zero_outside, bool):
             raise TypeError(f"Zeroing outside the line must be a bool, not {zero_outside!r}")
-        if not isinstance(registered_mask, bool):
-            raise TypeError(f"Registered mask must be a bool, not {registered_mask!r}")
-        if not isinstance(registered_flush, bool):
-            raise TypeError(f"Registered flush must be a bool, not {registered_flush!r}")
-        self._registered_flush = registered_flush
+        if not isinstance(flush_from_flip_flop, bool):
+            raise TypeError(f"Flush from a flip-flop must be a bool, "
+                            f"not {flush_from_flip_flop!r}")
+        check_fabric(fabric)
+        self._flush_from_flip_flop = flush_from_flip_flop
         self._shape = shape
         self._cols = cols
         self._zero_outside = zero_outside
-        self._registered_mask = registered_mask
+        self._fabric = fabric
         super().__init__(shape, window_layout(shape, cols))
 
     @property
@@ -88,9 +89,14 @@ class PixelManagementUnit(Stage):
         return self._zero_outside
 
     @property
-    def registered_mask(self):
-        """Whether the zeroing is registered with the items."""
-        return self._registered_mask
+    def flush_from_flip_flop(self):
+        """Whether the decision to flush is kept in a flip-flop."""
+        return self._flush_from_flip_flop
+
+    @property
+    def fabric(self):
+        """The fabric it is built for."""
+        return self._fabric
 
     @staticmethod
     def window_latency(cols):
@@ -126,7 +132,7 @@ class PixelManagementUnit(Stage):
         def ends(items):
             return Cat(*(e.eof for e in items[r + 1:])).any() & items[-1].eol
 
-        if self._registered_flush:
+        if self._flush_from_flip_flop:
             ended = Signal()                     # ends(regs), following the shift register
             m.d.comb += flushing.eq(ended & ~self.i.valid)
         else:
@@ -167,15 +173,16 @@ class PixelManagementUnit(Stage):
         # centre as it moves left. Right of the centre it is still to be the centre, so its
         # masked value is a copy, whose mask is the LUT its flip-flop packs with; the copy
         # needs no reset, as every step writes it and no window is valid before a step.
-        # Without `registered_mask` the mask is a LUT after the shift register instead.
+        # With `mask_after_window_registers` the mask is a LUT after the shift register instead.
+        masked_in = self._zero_outside and not self._fabric.mask_after_window_registers
         win = [regs[j].value for j in range(n)]
         with m.If(advance):
             m.d.sync += self.o.valid.eq(step & nxt[r].live)
         with m.If(step):
             m.d.sync += [regs[j].eq(nxt[j]) for j in range(n)]
-            if self._registered_flush:
+            if self._flush_from_flip_flop:
                 m.d.sync += ended.eq(ends(nxt))
-            if self._zero_outside and self._registered_mask:
+            if masked_in:
                 for j in range(r):
                     m.d.sync += regs[j].value.eq(Mux(crossed(nxt, j), 0, nxt[j].value))
                 for j in range(r + 1, n):
@@ -184,7 +191,7 @@ class PixelManagementUnit(Stage):
                     m.d.sync += win[j].eq(Mux(crossed(nxt, j), 0, nxt[j].value))
         for j in range(n):
             ok = regs[j].live & ~crossed(regs, j)
-            if self._zero_outside and not self._registered_mask:
+            if self._zero_outside and not masked_in:
                 win[j] = Mux(ok, win[j], 0)
             m.d.comb += [
                 self.o.payload.value.win[j].eq(win[j]),

@@ -5,8 +5,9 @@ from amaranth.lib import data, stream, wiring
 from amaranth.lib.wiring import In, Out
 
 from .. import fixedpoint as fx
+from .fabric import Fabric, check_fabric
 from .layouts import COORD, Corner, check_layout
-from .line_memory import LineMemory, RegisteredInputs
+from .line_memory import RegisteredInputs
 from .stream import datapath, framed_stream
 from .threshold import THRESHOLD
 
@@ -30,9 +31,10 @@ class GridSelection(wiring.Component):
     max_width : int
     cell : int
     per_cell : int
-    line_memory : callable
-        Makes each bank's memory (see :class:`~.line_memory.LineMemory`); the fill path
-        follows its ``latency``.
+    fabric : Fabric
+        Makes each bank's memory (:attr:`~.fabric.Fabric.line_memory`), with its inputs in
+        flip-flops where the fabric asks (:attr:`~.fabric.Fabric.bank_inputs_registered`);
+        the fill path and the emitter follow its ``latency``.
 
     Attributes
     ----------
@@ -46,7 +48,7 @@ class GridSelection(wiring.Component):
         Corner records, then the frame's closing record (``eof`` set, ``corner`` clear).
     """
 
-    def __init__(self, input_layout, *, max_width, cell, per_cell, line_memory=LineMemory):
+    def __init__(self, input_layout, *, max_width, cell, per_cell, fabric=Fabric()):
         check_layout(input_layout, {"score": fx.SCORE, "mask": None})
         for name, value in (("Maximum width", max_width), ("Cell size", cell),
                             ("Corners per cell", per_cell)):
@@ -62,9 +64,8 @@ class GridSelection(wiring.Component):
         self._max_width = max_width
         self._cell = cell
         self._per_cell = per_cell
-        if not callable(line_memory):
-            raise TypeError(f"Line memory must be a class or a factory, not {line_memory!r}")
-        self._line_memory = line_memory
+        check_fabric(fabric)
+        self._fabric = fabric
         self._offsets = "dx" in dict(input_layout)
         entry = {"score": unsigned(fx.SCORE.width - 1), "lx": range(cell), "ly": range(cell)}
         if self._offsets:
@@ -87,6 +88,11 @@ class GridSelection(wiring.Component):
     def per_cell(self):
         """Corners each cell keeps."""
         return self._per_cell
+
+    @property
+    def fabric(self):
+        """The fabric it is built for."""
+        return self._fabric
 
     @property
     def columns(self):
@@ -125,14 +131,16 @@ class GridSelection(wiring.Component):
         # With 8 entries a word takes 24 of the ECP5's block RAMs, spread over the device, and
         # which side owns a bank reaches every one: from its flip-flop, through the choice of
         # write data, into the blocks across the device, a 150 MHz ULX3S build stopped at
-        # 6.9 ns. The bank's inputs are registered, so that choice is made by the owner's
-        # flip-flop and the blocks are fed from flip-flops of their own.
+        # 6.9 ns. Where the fabric asks, the bank's inputs are registered, so that choice is
+        # made by the owner's flip-flop and the blocks are fed from flip-flops of their own.
         banks = []
         for b in range(2):
-            mem = RegisteredInputs(self._line_memory(unsigned(word.size + 1), cols))
+            mem = self._fabric.line_memory(unsigned(word.size + 1), cols)
+            if self._fabric.bank_inputs_registered:
+                mem = RegisteredInputs(mem)
             m.submodules[f"bank{b}"] = mem
             banks.append(mem)
-        # The reads are registered once more, in the fabric: the fill's from the bank of its
+        # The reads are registered once more, in flip-flops: the fill's from the bank of its
         # pixel, enabled with the fill, and the emitter's from its bank, so that the fill's
         # forwarding starts from flip-flops (from the block RAM's output register, across the
         # device, through the choice of bank into `old`, a 150 MHz ULX3S build stopped at

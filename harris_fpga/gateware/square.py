@@ -6,8 +6,8 @@ from amaranth.lib.memory import Memory
 from amaranth.lib.wiring import In, Out
 
 from .. import fixedpoint as fx
+from .fabric import Fabric, check_fabric
 from .layouts import carry_taps, check_layout, taps_layout
-from .multiplier import PipelinedMultiplier
 from .stream import REGISTER, Stage, register, stage
 
 __all__ = ["Square", "LogicSquare"]
@@ -110,9 +110,9 @@ class Square(Stage):
     lut_squares : int
         How many of the 2·rows squares to build from logic instead of a multiplier.
     taps : bool
-    multiplier : type
-        The DSP multipliers' class (:class:`~.multiplier.PipelinedMultiplier` or a board's
-        own, of the same latency).
+    fabric : Fabric
+        Makes the DSP multipliers (:attr:`~.fabric.Fabric.multiplier`), which must take
+        as many clocks as a :class:`LogicSquare`.
 
     Attributes
     ----------
@@ -124,7 +124,7 @@ class Square(Stage):
     LATENCY = REGISTER + REGISTER + REGISTER
 
     def __init__(self, input_layout, *, rows, lut_squares=0, taps=False,
-                 multiplier=PipelinedMultiplier):
+                 fabric=Fabric()):
         if not isinstance(rows, int):
             raise TypeError(f"Row count must be an integer, not {rows!r}")
         if rows < 1 or rows % 2 == 0:
@@ -136,14 +136,16 @@ class Square(Stage):
                              f"not {lut_squares!r}")
         if not isinstance(taps, bool):
             raise TypeError(f"Taps must be a bool, not {taps!r}")
-        if getattr(multiplier, "latency", None) != LogicSquare.latency:
+        check_fabric(fabric)
+        latency = getattr(fabric.multiplier, "latency", None)
+        if latency != LogicSquare.latency:
             raise ValueError(f"Multiplier latency must be {LogicSquare.latency}, not "
-                             f"{getattr(multiplier, 'latency', None)!r}")
+                             f"{latency!r}")
         check_layout(input_layout, {
             "ix": data.ArrayLayout(fx.GRAD, rows), "iy": data.ArrayLayout(fx.GRAD, rows),
             "row_ok": unsigned(rows), "taps": taps_layout("ix", taps)})
         self._rows = rows
-        self._multiplier = multiplier
+        self._fabric = fabric
         # Outer rows first, alternating Ix² and Iy².
         order = sorted(((k, name) for k in range(rows) for name in ("ixx", "iyy")),
                        key=lambda kn: (abs(kn[0] - rows // 2), kn[0] < rows // 2, kn[1]),
@@ -163,6 +165,11 @@ class Square(Stage):
     def rows(self):
         """Gradient rows per column."""
         return self._rows
+
+    @property
+    def fabric(self):
+        """The fabric it is built for."""
+        return self._fabric
 
     @property
     def lut_squares(self):
@@ -190,7 +197,7 @@ class Square(Stage):
                     unit = LogicSquare()
                     m.d.comb += unit.x.eq(a)
                 else:
-                    unit = self._multiplier(fx.GRAD, fx.GRAD, shape)
+                    unit = self._fabric.multiplier(fx.GRAD, fx.GRAD, shape)
                     m.d.comb += [unit.a.eq(a), unit.b.eq(b)]
                 m.submodules[f"{name}{k}"] = unit
                 m.d.comb += unit.en.eq(advance)

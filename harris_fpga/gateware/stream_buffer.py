@@ -3,8 +3,8 @@
 from amaranth.hdl import Cat, Module, Mux, Signal, Value, unsigned
 from amaranth.lib import data
 
+from .fabric import Fabric, check_fabric
 from .layouts import check_shape
-from .line_memory import LineMemory
 from .stream import Latency, Stage
 
 __all__ = ["StreamBuffer", "column_layout"]
@@ -31,21 +31,16 @@ class StreamBuffer(Stage):
         Lines from the column's pixel down to the input, at most ``rows − 1``: a column is
         output for each pixel ``lag`` lines above the input, and after a frame's last pixel
         ``lag`` lines of zeros are made up to bring out the last lines. None: ``rows // 2``.
-    line_memory : callable
-        ``line_memory(shape, depth)`` makes one line of the buffer: a
-        :class:`~.line_memory.LineMemory` (the default) or a board's own with its ports and
-        a ``latency``.
     gated : bool
         Whether the input's ready falls while the buffer flushes, so that the next frame may
         follow at once. A user that offers no item between a frame's last and the end of its
         flush (the detector, whose frame gate holds a frame back until the last has left)
         builds it ungated: the ready is then the pipeline's, a wire, and the gate is off the
         pipeline's enable path (docs/timing.md).
-    registered_write : bool
-        Whether each column is written back from the output register, a clock after it is
-        read, rather than from the read and its forwarding: for a buffer wide enough to span
-        many block RAMs, whose read data would otherwise cross the device into another's
-        write port through logic.
+    fabric : Fabric
+        Makes the lines (:attr:`~.fabric.Fabric.line_memory`, whose latency the buffer
+        follows) and says where each column is written back from
+        (:attr:`~.fabric.Fabric.line_write_from_register`).
 
     Attributes
     ----------
@@ -57,8 +52,7 @@ class StreamBuffer(Stage):
         image read as zero and have ``row_ok`` clear.
     """
 
-    def __init__(self, shape, *, rows, max_width, lag=None, line_memory=LineMemory, gated=True,
-                 registered_write=False):
+    def __init__(self, shape, *, rows, max_width, lag=None, gated=True, fabric=Fabric()):
         check_shape(shape)
         if not isinstance(rows, int):
             raise TypeError(f"Row count must be an integer, not {rows!r}")
@@ -75,15 +69,14 @@ class StreamBuffer(Stage):
             raise ValueError(f"Maximum width must be a positive integer, not {max_width!r}")
         if not isinstance(gated, bool):
             raise TypeError(f"Gated must be a bool, not {gated!r}")
-        if not isinstance(registered_write, bool):
-            raise TypeError(f"Registered write must be a bool, not {registered_write!r}")
+        check_fabric(fabric)
         self._gated = gated
-        self._registered_write = registered_write
+        self._fabric = fabric
         self._shape = shape
         self._rows = rows
         self._lag = lag
         self._max_width = max_width
-        self._lines = line_memory(data.ArrayLayout(shape, rows - 1), max_width)
+        self._lines = fabric.line_memory(data.ArrayLayout(shape, rows - 1), max_width)
         super().__init__(shape, column_layout(shape, rows))
 
     @property
@@ -112,9 +105,9 @@ class StreamBuffer(Stage):
         return self._gated
 
     @property
-    def registered_write(self):
-        """Whether columns are written back from the output register."""
-        return self._registered_write
+    def fabric(self):
+        """The fabric it is built for."""
+        return self._fabric
 
     @property
     def latency(self):
@@ -131,9 +124,9 @@ class StreamBuffer(Stage):
         # pixel) is taken from that pixel's write instead of the memory. The pixel just ahead
         # is in the output register, whose column less its oldest row is what it wrote: rows
         # zeroed there lie outside the frame for the pixel behind too. Pixels further ahead
-        # keep their writes for as many clocks as the read takes. With `registered_write` a
-        # pixel writes that register's column when it leaves it, a clock later, so one pixel
-        # more ahead may have a write the read missed.
+        # keep their writes for as many clocks as the read takes. Where the fabric writes from
+        # the register (`line_write_from_register`) a pixel writes that register's column when
+        # it leaves it, a clock later, so one pixel more ahead may have a write the read missed.
         #
         # A column belongs to the pixel `lag` lines above the input, so nothing comes out for
         # the first `lag` lines of a frame; after the frame's last pixel the buffer makes up
@@ -192,7 +185,8 @@ class StreamBuffer(Stage):
         col = self.o.payload.value.col
         m.d.comb += [just_ahead.live.eq(out_live), just_ahead.x.eq(out_x),
                      just_ahead.word.eq(Cat(*(col[k] for k in range(1, n))))]
-        reach = lat + 1 if self._registered_write else lat   # pixels whose writes a read misses
+        from_register = self._fabric.line_write_from_register
+        reach = lat + 1 if from_register else lat   # pixels whose writes a read misses
         ahead = [just_ahead] + [Signal(written, name=f"ahead{d}") for d in range(2, reach + 1)]
         here = items[lat]
 
@@ -208,7 +202,7 @@ class StreamBuffer(Stage):
             latest = Mux(matches[d], ahead[d].word, latest)
         m.d.comb += column.eq(latest)
         m.d.comb += [lines.r_addr.eq(items[0].x), lines.en.eq(advance)]
-        if self._registered_write:
+        if from_register:
             # The write repeats while the output register waits, with the same column: its
             # enable is then a flip-flop, off the pipeline's ready.
             m.d.comb += [lines.w_addr.eq(out_x), lines.w_data.eq(just_ahead.word),

@@ -1,12 +1,14 @@
 """Sub-pixel refinement: the centroid of the scores around each pixel, per axis."""
 
+from dataclasses import replace
+
 from amaranth.hdl import Module, Mux, Signal, unsigned
 from amaranth.lib import data, wiring
 
 from .. import fixedpoint as fx
 from .arith import Minus, shifted_terms, sum_stages, tree_depth
+from .fabric import Fabric, check_fabric
 from .layouts import check_layout
-from .line_memory import LineMemory
 from .pmu import PixelManagementUnit
 from .stream import Latency, SkidBuffer, Stage, datapath, framed, framed_stream, register, stage
 from .stream_buffer import StreamBuffer
@@ -62,14 +64,13 @@ class SubPixel(Stage):
     input_layout : Layout
         ``{score: s32, taps}``.
     max_width : int
-    line_memory : callable
-        Makes the buffers' lines (see :class:`~.stream_buffer.StreamBuffer`).
     gated : bool
         Whether the input waits while its line buffer flushes (see
         :class:`~.stream_buffer.StreamBuffer`).
-    registered_mask : bool
-        Where the window zeroes the columns outside the line (see
-        :class:`~.pmu.PixelManagementUnit`); the offsets are the same.
+    fabric : Fabric
+        Makes the buffers' lines (see :class:`~.stream_buffer.StreamBuffer`, which writes
+        from its register here on every fabric) and says where the window zeroes the columns
+        outside the line (see :class:`~.pmu.PixelManagementUnit`); the offsets are the same.
 
     Attributes
     ----------
@@ -77,18 +78,16 @@ class SubPixel(Stage):
     o : Out(stream.Signature(framed({score: s32, dx: s6, dy: s6, taps})))
     """
 
-    def __init__(self, input_layout, *, max_width, line_memory=LineMemory, gated=True,
-                 registered_mask=True):
+    def __init__(self, input_layout, *, max_width, gated=True, fabric=Fabric()):
         check_layout(input_layout, {"score": fx.SCORE, "taps": None})
-        if not isinstance(registered_mask, bool):
-            raise TypeError(f"Registered mask must be a bool, not {registered_mask!r}")
+        check_fabric(fabric)
         self._input_layout = input_layout
-        self._registered_mask = registered_mask
+        self._fabric = fabric
         # Six lines of scores span many block RAMs: their columns are written back from a
         # register (a 150 MHz ULX3S build stopped on a read crossing the device through the
         # forwarding into another block's write, 7.5 ns, 5.9 ns of it routing).
-        self._lines = StreamBuffer(input_layout, rows=_SIZE, max_width=max_width,
-                                   line_memory=line_memory, gated=gated, registered_write=True)
+        self._lines = StreamBuffer(input_layout, rows=_SIZE, max_width=max_width, gated=gated,
+                                   fabric=replace(fabric, line_write_from_register=True))
         self._taps = input_layout["taps"].shape
         super().__init__(input_layout, data.StructLayout({
             "score": fx.SCORE, "dx": fx.OFFSET, "dy": fx.OFFSET, "taps": self._taps}))
@@ -97,6 +96,11 @@ class SubPixel(Stage):
     def max_width(self):
         """Longest line held."""
         return self._lines.max_width
+
+    @property
+    def fabric(self):
+        """The fabric it is built for."""
+        return self._fabric
 
     @property
     def latency(self):
@@ -145,8 +149,8 @@ class SubPixel(Stage):
 
         # Across the window of column sums, zeroed outside the line: t, mx and my.
         m.submodules.pmu = pmu = PixelManagementUnit(vsum_layout, cols=_SIZE,
-                                                     registered_mask=self._registered_mask,
-                                                     registered_flush=True)
+                                                     flush_from_flip_flop=True,
+                                                     fabric=self._fabric)
         wiring.connect(m, vsum, pmu.i)
         # The window, zeroed outside the line (in the unit's registers, or by logic after
         # them), is registered before it is summed (the zeroing and an adder in one clock

@@ -11,9 +11,8 @@ from amaranth.lib.wiring import In, Out
 
 from ..config import HarrisConfig
 from ..gateware.core import HarrisDetector
+from ..gateware.fabric import Fabric
 from ..gateware.layouts import Corner
-from ..gateware.line_memory import LineMemory
-from ..gateware.multiplier import PipelinedMultiplier
 from .parser import FrameParser
 from .serializer import RecordSerializer
 from .uart import UARTByte, UARTReceiver, UARTTransmitter
@@ -54,16 +53,10 @@ class SerialDetector(wiring.Component):
     idle_timeout : float
         Seconds without a byte, inside a frame's pixels, after which the frame is padded out
         with zeros, finished and reported with :data:`~harris_fpga.wire.STATUS_TIMEOUT`.
-    dsp_multipliers : int or None
-        Passed to the detector: how many of its multipliers may land on DSP blocks.
-    multiplier, line_memory, registered_mask, registered_write
-        Passed to the detector: the board's own multiplier and line memory, if any, where its
-        windows' zeroing goes and where its line buffers write from.
-    rx_buffer : type
-        The receive buffer's FIFO class: :class:`~amaranth.lib.fifo.SyncFIFOBuffered` (block
-        RAM, the default) or one of its interface whose storage is no block RAM (distributed
-        RAM on an ECP5, :class:`~harris_fpga.bitstream.ecp5.ECP5DistributedFIFO`) where the
-        block RAM's output is too slow for the clock.
+    fabric : Fabric
+        How the board's FPGA builds it: the detector's (see
+        :class:`~harris_fpga.gateware.core.HarrisDetector`), and the receive buffer's FIFO
+        class (:attr:`~harris_fpga.gateware.fabric.Fabric.receive_buffer`).
 
     Attributes
     ----------
@@ -80,9 +73,7 @@ class SerialDetector(wiring.Component):
     """
 
     def __init__(self, *, config, clk_freq, baud, rx_depth=256, idle_timeout=0.1,
-                 dsp_multipliers=None, multiplier=PipelinedMultiplier, line_memory=LineMemory,
-                 rx_buffer=SyncFIFOBuffered, registered_mask=True,
-                 registered_write=False):
+                 fabric=Fabric()):
         if not isinstance(config, HarrisConfig):
             raise TypeError(f"Configuration must be a HarrisConfig, not {config!r}")
         if not isinstance(rx_depth, int):
@@ -96,11 +87,7 @@ class SerialDetector(wiring.Component):
             raise ValueError(f"Idle timeout must be a positive number of seconds, "
                              f"not {idle_timeout!r}")
         self._config = config
-        self._detector = HarrisDetector(config, dsp_multipliers=dsp_multipliers,
-                                        multiplier=multiplier, line_memory=line_memory,
-                                        registered_mask=registered_mask,
-                                        registered_write=registered_write)
-        self._rx_buffer = rx_buffer
+        self._detector = HarrisDetector(config, fabric=fabric)
         self._rx = UARTReceiver(clk_freq=clk_freq, baud=baud)
         self._tx = UARTTransmitter(clk_freq=clk_freq, baud=baud)
         self._clk_freq = clk_freq
@@ -118,6 +105,11 @@ class SerialDetector(wiring.Component):
     def config(self):
         """The detector's elaboration parameters."""
         return self._config
+
+    @property
+    def fabric(self):
+        """How the board's FPGA builds it."""
+        return self._detector.fabric
 
     @property
     def clk_freq(self):
@@ -163,8 +155,8 @@ class SerialDetector(wiring.Component):
         m = Module()
         cfg = self._config
         m.submodules.rx = rx = self._rx
-        m.submodules.rx_buffer = rx_buffer = self._rx_buffer(width=Shape.cast(UARTByte).width,
-                                                             depth=self._rx_depth)
+        m.submodules.rx_buffer = rx_buffer = self.fabric.receive_buffer(
+            width=Shape.cast(UARTByte).width, depth=self._rx_depth)
         m.submodules.parser = parser = FrameParser(max_width=cfg.max_width,
                                                    idle_cycles=self._idle_cycles)
         m.submodules.detector = detector = self._detector

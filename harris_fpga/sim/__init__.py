@@ -10,6 +10,7 @@ if TYPE_CHECKING:
     import numpy as np
 
     from ..config import HarrisConfig
+    from ..gateware.fabric import Fabric
     from .result import SimResult
 
 __all__ = ["simulate", "SimResult", "BACKENDS"]
@@ -30,7 +31,7 @@ def simulate(gray: np.ndarray, config: HarrisConfig | None = None, backend: str 
              stall: float = 0.0, seed: int = 0,
              progress: Callable[[int, SimResult], None] | None = None,
              vcd: str | None = None, building: Callable | None = None,
-             wrap: Callable | None = None) -> SimResult:
+             wrap: Callable | None = None, fabric: Fabric | None = None) -> SimResult:
     """Stream one frame through the RTL and capture every stage and the corner stream.
 
     Parameters
@@ -57,6 +58,10 @@ def simulate(gray: np.ndarray, config: HarrisConfig | None = None, backend: str 
     wrap : callable, optional
         ``wrap(detector)`` gives what to simulate in the detector's place (pysim only), e.g. the
         detector with protocol monitors on its streams.
+    fabric : Fabric, optional
+        How the detector is built (default: ``Fabric()``, the generic fabric); a board's
+        (:mod:`harris_fpga.boards.fabrics`) simulates the design as that board builds it,
+        cycle for cycle, on either engine.
 
     Returns
     -------
@@ -85,16 +90,19 @@ def simulate(gray: np.ndarray, config: HarrisConfig | None = None, backend: str 
         raise ValueError(f"stall must be a probability in [0, {MAX_STALL}], not {stall!r}")
     if not (isinstance(seed, numbers.Integral) and 0 <= seed <= MAX_SEED):
         raise ValueError(f"seed must be an integer in [0, 2**64), not {seed!r}")
+    if backend not in BACKENDS:
+        raise ValueError(f"backend must be one of {', '.join(BACKENDS)}, not {backend!r}")
+    from ..gateware.fabric import Fabric
+    fabric = Fabric() if fabric is None else fabric
     if backend == "pysim":
         from .pysim import run_pysim
         return run_pysim(gray, config, stall=stall, seed=seed, progress=progress, vcd=vcd,
-                         wrap=wrap)
+                         wrap=wrap, fabric=fabric)
     if backend == "verilator":
         if vcd:
             raise ValueError("a VCD waveform is only written by the pysim backend")
         if wrap is not None:
             raise ValueError("wrap is only for the pysim backend")
-        from .verilator import run_verilator
-        return run_verilator(gray, config, stall=stall, seed=seed, progress=progress,
-                             building=building)
-    raise ValueError(f"backend must be one of {', '.join(BACKENDS)}, not {backend!r}")
+    from .verilator import run_verilator
+    return run_verilator(gray, config, stall=stall, seed=seed, progress=progress,
+                         building=building, fabric=fabric)

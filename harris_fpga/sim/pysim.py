@@ -8,6 +8,7 @@ from amaranth.sim import Simulator
 
 from ..config import RUN_TIME, HarrisConfig
 from ..gateware.core import HarrisDetector
+from ..gateware.fabric import Fabric
 from ..gateware.layouts import Pixel
 from .capture import FrameCapture, payload_words
 from .stalls import Stalls
@@ -27,7 +28,7 @@ def _pixel_payloads(gray):
 
 
 def run_pysim_frames(frames, config=HarrisConfig(), *, stall=0.0, seed=0, progress=None,
-                     vcd=None, wrap=None, **detector):
+                     vcd=None, wrap=None, fabric=Fabric()):
     """Stream several frames back to back through the detector.
 
     The stimulus is that of the Verilator harness, decision for decision (see
@@ -51,9 +52,9 @@ def run_pysim_frames(frames, config=HarrisConfig(), *, stall=0.0, seed=0, progre
     wrap : callable, optional
         ``wrap(detector)`` gives what to simulate in the detector's place, e.g. the detector
         with protocol monitors on its streams (the tests do this).
-    detector
-        Further keyword arguments of :class:`~harris_fpga.gateware.core.HarrisDetector`, such
-        as ``dsp_multipliers`` or ``line_memory``: the design as a board builds it.
+    fabric : Fabric
+        How the detector is built (:class:`~harris_fpga.gateware.fabric.Fabric`): a board's
+        fabric simulates the design as that board builds it, cycle for cycle.
 
     Returns
     -------
@@ -64,7 +65,7 @@ def run_pysim_frames(frames, config=HarrisConfig(), *, stall=0.0, seed=0, progre
     RuntimeError
         If the design breaks the framing of its output streams.
     """
-    dut = HarrisDetector(config, taps=True, **detector)
+    dut = HarrisDetector(config, fabric=fabric, taps=True)
     stalls = Stalls(stall, seed) if stall else (lambda: False)
     for _, given in frames:
         if given.hardware != config.hardware:
@@ -154,10 +155,10 @@ def _port_values(dut, config):
 
 
 def run_pysim(gray, config=HarrisConfig(), *, stall=0.0, seed=0, progress=None, vcd=None,
-              wrap=None):
+              wrap=None, fabric=Fabric()):
     """One frame through Amaranth's simulator, with ``config``'s run-time parameters;
     ``progress(rows_done, partial)``.
     """
     hook = None if progress is None else (lambda _, rows, partial: progress(rows, partial))
     return run_pysim_frames([(gray, config)], config, stall=stall, seed=seed,
-                            progress=hook, vcd=vcd, wrap=wrap)[0]
+                            progress=hook, vcd=vcd, wrap=wrap, fabric=fabric)[0]

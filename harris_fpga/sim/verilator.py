@@ -45,6 +45,7 @@ from amaranth.lib.wiring import In, Out
 from .. import fixedpoint as fx
 from ..config import HarrisConfig
 from ..gateware.core import HarrisDetector
+from ..gateware.fabric import Fabric, check_fabric
 from ..gateware.layouts import Corner, Pixel, tap_layout
 from .capture import FrameCapture
 from .stalls import MAX_SEED, MAX_STALL, threshold
@@ -159,10 +160,11 @@ class _Bench(wiring.Component):
         return m
 
 
-def _design_rtlil(config):
+def _design_rtlil(config, fabric):
     """The bench around the detector with taps, as RTLIL."""
     with _memory_init():
-        return rtlil.convert(_Bench(HarrisDetector(config, taps=True)), name="bench")
+        return rtlil.convert(_Bench(HarrisDetector(config, fabric=fabric, taps=True)),
+                             name="bench")
 
 
 #: RTLIL to Verilog, in a process of its own (killed with the build's group if the run is
@@ -219,15 +221,17 @@ def _memory_init():
 
 
 #: The compiled model is a function of the design's sources, this file (the bench), the
-#: harness, the configuration, the Amaranth and Verilator versions and the flags. Hashing
+#: harness, the configuration, the fabric and the sources of its classes, the Amaranth and
+#: Verilator versions and the flags. Hashing
 #: those, rather than the Verilog text, finds a cached model without elaborating the design,
 #: which takes longer than simulating a frame.
 _PACKAGE = Path(__file__).resolve().parent.parent
 
 
-def _design_key(config, verilator_version, flags):
+def _design_key(config, fabric, verilator_version, flags):
     digest = hashlib.sha256()
-    for part in (repr(config), verilator_version, *flags, _sources_digest()):
+    for part in (repr(config), repr(fabric), verilator_version, *flags, _sources_digest(),
+                 _fabric_digest(fabric)):
         digest.update(part.encode() + b"\0")
     return digest.hexdigest()[:32]
 
@@ -240,19 +244,36 @@ def _sources_digest():
     digest = hashlib.sha256()
     for part in _toolchain_versions():
         digest.update(part.encode() + b"\0")
-    for file in sorted(_design_sources()) + [Path(__file__).resolve(), _HARNESS.resolve(),
-                                              STREAM_DRIVE.resolve()]:
+    for file in sorted(_design_sources(_PACKAGE / "gateware" / "core.py")) + [
+            Path(__file__).resolve(), _HARNESS.resolve(), STREAM_DRIVE.resolve()]:
         digest.update(str(file.relative_to(_PACKAGE)).encode() + b"\0")
         digest.update(file.read_bytes() + b"\0")
     return digest.hexdigest()
 
 
-def _design_sources():
-    """The package's files that the detector is built from: the closure of the imports of
-    ``gateware/core.py`` within the package, so that editing an unrelated module (a board,
-    the UART) keeps the cached model.
+def _fabric_digest(fabric):
+    """Hash of the files that define the fabric's classes and factories (a board's blocks,
+    outside the core's imports) and, within the package, of the files they import.
     """
-    found, todo = set(), [_PACKAGE / "gateware" / "core.py"]
+    files = set()
+    for value in vars(fabric).values():
+        module = sys.modules.get(getattr(getattr(value, "func", value), "__module__", None))
+        if getattr(module, "__file__", None):
+            files.add(Path(module.__file__).resolve())
+    inside = {file for file in files if file.is_relative_to(_PACKAGE)}
+    digest = hashlib.sha256()
+    for file in sorted(files - inside) + sorted(_design_sources(*inside)):
+        name = file.relative_to(_PACKAGE) if file.is_relative_to(_PACKAGE) else file.name
+        digest.update(f"{name}\0".encode() + file.read_bytes() + b"\0")
+    return digest.hexdigest()
+
+
+def _design_sources(*roots):
+    """The package's files that a design is built from: the closure of the imports of its
+    ``roots`` within the package (for the detector ``gateware/core.py``), so that editing an
+    unrelated module (a board, the UART) keeps the cached model.
+    """
+    found, todo = set(), list(roots)
     while todo:
         file = todo.pop()
         if file not in found:
@@ -295,7 +316,7 @@ def _toolchain_versions():
     return versions
 
 
-def compile_model(config, cache_dir=None, *, building=None):
+def compile_model(config, cache_dir=None, *, building=None, fabric=Fabric()):
     """The path of the compiled simulator of ``config``'s design, building it if needed.
 
     Parameters
@@ -306,6 +327,9 @@ def compile_model(config, cache_dir=None, *, building=None):
     building : callable, optional
         A context manager factory entered around a compile (not called when the model is
         cached): a command line shows that a compile is going on with it.
+    fabric : Fabric
+        How the detector is built (see :class:`~harris_fpga.gateware.core.HarrisDetector`);
+        each fabric has its own model.
 
     Returns
     -------
@@ -314,12 +338,13 @@ def compile_model(config, cache_dir=None, *, building=None):
     """
     if not isinstance(config, HarrisConfig):
         raise TypeError(f"config must be a HarrisConfig, not {config!r}")
+    check_fabric(fabric)
     # The run-time parameters are inputs: one model serves them all.
     config = config.hardware
     models = Path(default_cache_dir() if cache_dir is None else cache_dir) / "verilator"
     exe, env, version = find_verilator()
     flags = _VERILATOR_FLAGS + ("-CFLAGS", " ".join(_field_bits()))
-    key = _design_key(config, version, flags + _MAKE_FLAGS)
+    key = _design_key(config, fabric, version, flags + _MAKE_FLAGS)
     final = models / key
     model = final / "harness"
     if model.exists():
@@ -330,20 +355,23 @@ def compile_model(config, cache_dir=None, *, building=None):
         fcntl.flock(lock, fcntl.LOCK_EX)
         if not model.exists():
             with building() if building is not None else contextlib.nullcontext():
-                _build(config, exe, env, flags, models, final)
+                _build(config, fabric, exe, env, flags, models, final)
     return model
 
 
-def model_is_cached(config, cache_dir=None):
-    """Whether :func:`compile_model` would find ``config``'s model without compiling."""
+def model_is_cached(config, cache_dir=None, *, fabric=Fabric()):
+    """Whether :func:`compile_model` would find the model of ``config`` on ``fabric`` without
+    compiling.
+    """
     config = config.hardware
     models = Path(default_cache_dir() if cache_dir is None else cache_dir) / "verilator"
     _, _, version = find_verilator()
     flags = _VERILATOR_FLAGS + ("-CFLAGS", " ".join(_field_bits()))
-    return (models / _design_key(config, version, flags + _MAKE_FLAGS) / "harness").exists()
+    key = _design_key(config, fabric, version, flags + _MAKE_FLAGS)
+    return (models / key / "harness").exists()
 
 
-def _build(config, exe, env, flags, models, final):
+def _build(config, fabric, exe, env, flags, models, final):
     """Compile the design into ``final``, built aside and renamed so it appears complete."""
     # Verilator is a Perl script that writes C++ for make to compile: say up front what is
     # missing rather than fail deep inside the build.
@@ -366,7 +394,7 @@ def _build(config, exe, env, flags, models, final):
     try:
         with _runtime_library(exe, env, flags, models) as runtime:
             # Amaranth exports the design while the run-time library compiles.
-            (work / "bench.il").write_text(_design_rtlil(config))
+            (work / "bench.il").write_text(_design_rtlil(config, fabric))
             done("export")
             _tool([sys.executable, "-c", _TO_VERILOG, "bench.il", "bench.v"], work, env,
                   "Yosys")
@@ -516,7 +544,7 @@ def _failed(what, out, err):
 
 
 def run_verilator(gray, config, *, stall=0.0, seed=0, progress=None, cache_dir=None,
-                  building=None):
+                  building=None, fabric=Fabric()):
     """Simulate one frame through the Verilator model of ``config``'s design.
 
     Parameters
@@ -540,6 +568,9 @@ def run_verilator(gray, config, *, stall=0.0, seed=0, progress=None, cache_dir=N
         Where compiled models are kept; :func:`default_cache_dir` when omitted.
     building : callable, optional
         Passed to :func:`compile_model`.
+    fabric : Fabric
+        How the detector is built (see :class:`~harris_fpga.gateware.core.HarrisDetector`):
+        a board's fabric simulates the design as that board builds it, cycle for cycle.
 
     Returns
     -------
@@ -576,7 +607,7 @@ def run_verilator(gray, config, *, stall=0.0, seed=0, progress=None, cache_dir=N
     if progress is not None and not callable(progress):
         raise TypeError(f"progress must be callable, not {progress!r}")
 
-    model = compile_model(config, cache_dir, building=building)
+    model = compile_model(config, cache_dir, building=building, fabric=fabric)
     compiled = time.perf_counter()
     capture = FrameCapture(width, height, backend="verilator", raster=not config.selects,
                            progress=progress)

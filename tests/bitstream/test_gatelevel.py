@@ -1,12 +1,14 @@
 """Gate-level simulation: each board's design as Yosys synthesises it, against the model.
 
 The design is the one the board file builds with its defaults (``make_top`` on ``DEFAULTS``):
-its front-end units, its DSP budget, its own multipliers and line memories, its ``synth_*``
-options, its line length and window; for the board top, its clock, baud and receive buffer.
-The netlist is simulated cell by cell with Yosys's models under Verilator: the detector alone
-on a photo crop and the two extremes that stress the arithmetic and the suppression most, and
-frames back to back whose budget carries a threshold from one to the next; the UART board top
-with the link's bytes on its rx pin, bit by bit, and its tx pin decoded by the host protocol.
+its front-end units, its fabric (DSP budget, its own multipliers and line memories, the
+registers it needs), its ``synth_*`` options, its line length and window; for the board top,
+its clock, baud and receive buffer. The netlist is simulated cell by cell with Yosys's models
+under Verilator: the detector alone on a photo crop and the two extremes that stress the
+arithmetic and the suppression most, and frames back to back whose budget carries a threshold
+from one to the next; the UART board top with the link's bytes on its rx pin, bit by bit, and
+its tx pin decoded by the host protocol. The detector's netlist also moves cycle for cycle as
+the RTL simulated with the board's fabric (``simulate(..., fabric=...)``).
 """
 
 import subprocess
@@ -25,6 +27,7 @@ from harris_fpga.link.protocol import RecordDecoder, StartRecord, encode_frame, 
 from harris_fpga.link.simlink import quiet_patience
 from harris_fpga.model import harris_sequence
 from harris_fpga.serial.serializer import board_fields
+from harris_fpga.sim import simulate
 from harris_fpga.sim.toolchain import find_verilator
 from tests.images import crop, extremes
 
@@ -68,21 +71,22 @@ def _timed(label, start, **figures):
 
 @pytest.mark.parametrize("name", boards(2, 4))
 def test_board_detector_netlist_is_bit_exact(name, tmp_path):
-    family, link, synth_opts = board_design(name)
+    platform, link, synth_opts = board_design(name)
     detector, config = link.detector, link.config
     start = time.perf_counter()
-    netlist = synthesize(detector, family=family, synth_opts=synth_opts, out_dir=tmp_path)
+    netlist = synthesize(detector, platform=platform, synth_opts=synth_opts, out_dir=tmp_path)
     cells = netlist.cell_counts()
-    assert cells.get(DSP[family], 0) == \
+    assert cells.get(DSP[netlist.family], 0) == \
         HarrisDetector.multipliers(config) - detector.lut_squares
     assert unregistered_dsps(netlist.netlist()) == {}
     netlist.compile()
 
-    simulated = 0.0
+    simulated = rtl = 0.0
     for label, frames in frame_cases(config).items():
-        want = harris_sequence(frames)
+        want, runs = harris_sequence(frames), {}
         for stall in (0.0, 0.3):
             got, seconds = netlist.run(frames, stall=stall, seed=len(label))
+            runs[stall] = got
             simulated += seconds
             assert len(got) == len(frames)
             for index, (frame, expected) in enumerate(zip(got, want)):
@@ -90,7 +94,20 @@ def test_board_detector_netlist_is_bit_exact(name, tmp_path):
                 np.testing.assert_array_equal(frame.corners, expected["corners"],
                                               err_msg=where)
                 assert frame.threshold == expected["threshold"], where
-                assert frame.cycles > sum(gray.size for gray, _ in frames[:index + 1]), where
+                assert frame.cycles > frames[index][0].size, where
+        if len(frames) == 1:
+            # The RTL with the board's fabric, in the simulation engines' own harness (which
+            # stalls the taps too, so without stalls): every corner and the closing record in
+            # the netlist's cycle. Yosys has kept every register, and the fabric states the
+            # build's latencies.
+            (frame,), ((gray, given),) = runs[0.0], frames
+            begun = time.perf_counter()
+            result = simulate(gray, given, backend="verilator", fabric=detector.fabric)
+            rtl += time.perf_counter() - begun
+            where = f"{name} {label}: the netlist's cycles and the RTL's"
+            np.testing.assert_array_equal(frame.corner_cycles, result.corner_cycles,
+                                          err_msg=where)
+            assert frame.cycles == result.cycles, where
         if label == "photo":
             # The photo has corners to get right, offsets included where the board has them.
             assert len(want[0]["corners"]) > 20
@@ -98,15 +115,15 @@ def test_board_detector_netlist_is_bit_exact(name, tmp_path):
         if label == "back_to_back" and config.budget_unit:
             assert want[1]["threshold"] != frames[1][1].threshold
     _timed(f"{name} detector", start, synthesis=netlist.synth_s, compile=netlist.compile_s,
-           simulation=simulated)
+           simulation=simulated, rtl=rtl)
 
 
 @pytest.mark.parametrize("name", boards(3, 8))
 def test_board_uart_top_netlist_is_bit_exact(name, tmp_path):
-    family, link, synth_opts = board_design(name)
+    platform, link, synth_opts = board_design(name)
     config = link.config
     start = time.perf_counter()
-    netlist = synthesize(link, family=family, synth_opts=synth_opts, out_dir=tmp_path)
+    netlist = synthesize(link, platform=platform, synth_opts=synth_opts, out_dir=tmp_path)
     netlist.compile()
 
     h, w = 24, 32
@@ -159,14 +176,14 @@ def test_logic_square_netlist_squares_every_gradient(tmp_path):
     """The iCEBreaker's squares built without a multiplier, as its synthesis maps them: their
     tables in block RAM, whose initial contents are what a wrong mapping gets wrong.
     """
-    family, _, synth_opts = board_design("icebreaker")
-    synthesize_netlist(LogicSquare(), family=family, synth_opts=synth_opts, out_dir=tmp_path)
+    platform, _, synth_opts = board_design("icebreaker")
+    synthesize_netlist(LogicSquare(), platform=platform, synth_opts=synth_opts, out_dir=tmp_path)
     cells = [cell["type"] for cell in read_netlist(tmp_path / "netlist.json")["cells"].values()]
     assert cells.count("SB_RAM40_4K") == 3
 
     (tmp_path / "bench.v").write_text(_SQUARE_BENCH % {"latency": LogicSquare.latency})
     exe, env, _ = find_verilator()
-    models = yosys_share() / family / "cells_sim.v"
+    models = yosys_share() / "ice40" / "cells_sim.v"
     subprocess.run([exe, "--binary", "--timing", "-CFLAGS", "-fcoroutines", "-Wno-fatal",
                     "-Wno-lint", "-Wno-style", "-DNO_ICE40_DEFAULT_ASSIGNMENTS",
                     "--top-module", "bench", "-o", "bench", "-MAKEFLAGS",

@@ -12,6 +12,8 @@ from dataclasses import dataclass
 from amaranth.hdl import unsigned
 
 from harris_fpga import HarrisConfig
+from harris_fpga.boards.fabrics import ECP5
+from harris_fpga.gateware.fabric import Fabric
 from harris_fpga.gateware.gaussian import Gaussian
 from harris_fpga.gateware.harris import HarrisExtractor
 from harris_fpga.gateware.nms import NonMaxSuppression
@@ -94,15 +96,16 @@ PROOFS = [
            LINES, depth=20, live_depth=24),
     *stage("stream buffer (5 rows)", lambda: StreamBuffer(_BIT, rows=5, max_width=3),
            LINES, depth=20, live_depth=30),
-    *stage("stream buffer (registered write)",
-           lambda: StreamBuffer(_BIT, rows=3, max_width=3, registered_write=True),
+    *stage("stream buffer (write from the register)",
+           lambda: StreamBuffer(_BIT, rows=3, max_width=3,
+                                fabric=Fabric(line_write_from_register=True)),
            LINES, depth=20, live_depth=24),
     *stage("PMU (3 columns)", lambda: PixelManagementUnit(_BIT, cols=3), SMALL,
            depth=16, live_depth=16, forwarded=lambda p: p.value.win[1]),
     *stage("PMU (5 columns)", lambda: PixelManagementUnit(_BIT, cols=5), SMALL,
            depth=16, live_depth=16, forwarded=lambda p: p.value.win[2]),
-    *stage("PMU (7 columns, registered flush)",
-           lambda: PixelManagementUnit(_BIT, cols=7, registered_flush=True), SMALL,
+    *stage("PMU (7 columns, flush from a flip-flop)",
+           lambda: PixelManagementUnit(_BIT, cols=7, flush_from_flip_flop=True), SMALL,
            depth=16, live_depth=16, forwarded=lambda p: p.value.win[3]),
     *stage("XY gradient", lambda: XYGradient(rows=3), SMALL, depth=14, live_depth=14),
     *stage("square", lambda: Square(_GRADIENTS, rows=3, lut_squares=2), SMALL,
@@ -128,10 +131,11 @@ PROOFS = [
     Proof("grid selection (2×2 cells)", "rules",
           lambda: SelectionRules(input_layout=_MASKED, max_width=3, cell=2, per_cell=1,
                                  sizes=[(2, 2), (1, 1), (3, 1)]), "bmc", 16),
-    # As the ULX3S builds it: memories of latency 2 (a block RAM's output register).
-    Proof("grid selection (2×2 cells, latency-2 memory)", "rules",
+    # As the ULX3S builds it: memories of latency 2 (a block RAM's output register), the
+    # banks' inputs in registers.
+    Proof("grid selection (2×2 cells, the ECP5's banks)", "rules",
           lambda: SelectionRules(input_layout=_MASKED, max_width=3, cell=2, per_cell=1,
-                                 sizes=[(2, 2), (1, 1), (3, 1)], latency=2), "bmc", 16),
+                                 sizes=[(2, 2), (1, 1), (3, 1)], fabric=ECP5), "bmc", 16),
     Proof("frame parser", "rules", ParserRules, "bmc", 30),
     Proof("frame parser", "returns", ParserReturns, "bmc", 40),
 ]

@@ -2,7 +2,7 @@
 
 from amaranth.hdl import Array, Assert, Assume, Mux, Signal
 
-from harris_fpga.gateware.line_memory import LineMemory
+from harris_fpga.gateware.fabric import Fabric
 from harris_fpga.gateware.selection import GridSelection
 from tests.streams import StreamRules
 
@@ -18,15 +18,13 @@ class SelectionRules(Harness):
     and with ``all_maxima`` exactly as many as it had.
     """
 
-    def __init__(self, *, input_layout, max_width, cell, per_cell, sizes, latency=1):
+    def __init__(self, *, input_layout, max_width, cell, per_cell, sizes, fabric=Fabric()):
         super().__init__()
         self.cell = cell
         self.per_cell = per_cell
         self.sizes = sizes
         self.dut = GridSelection(input_layout, max_width=max_width, cell=cell,
-                                 per_cell=per_cell,
-                                 line_memory=lambda shape, depth: LineMemory(shape, depth,
-                                                                             latency=latency))
+                                 per_cell=per_cell, fabric=fabric)
 
     def build(self, m):
         dut = self.dut

@@ -5,6 +5,7 @@ import pytest
 
 from harris_fpga import fixedpoint as fx, model
 from harris_fpga.gateware.budget import CornerBudget
+from harris_fpga.gateware.fabric import Fabric
 from harris_fpga.gateware.line_memory import LineMemory
 from tests.streams import run_unit, stream_get, stream_put
 
@@ -13,7 +14,7 @@ def run(frames, stall=0.0, seed=0, latency=1):
     """Each frame: (request target, fallback threshold, corner scores). Returns the
     thresholds answered and the records passed on.
     """
-    dut = CornerBudget(line_memory=partial(LineMemory, latency=latency))
+    dut = CornerBudget(fabric=Fabric(line_memory=partial(LineMemory, latency=latency)))
     answers = []
     total = sum(len(scores) + 1 for _, _, scores in frames)
 

@@ -8,7 +8,9 @@ from amaranth.back import verilog
 from amaranth.sim import Simulator
 
 from harris_fpga import HarrisConfig
+from harris_fpga.boards.fabrics import ECP5
 from harris_fpga.gateware.core import HarrisDetector
+from harris_fpga.gateware.fabric import Fabric
 from harris_fpga.gateware.line_memory import LineMemory
 from harris_fpga.model import harris_sequence, harris_stages
 from harris_fpga.sim import simulate
@@ -90,13 +92,13 @@ def test_slower_line_memory_adds_its_clocks():
     # each a clock later; the result does not change.
     cfg = CONFIGS[0]
     gray = crop("camera", 16, 32)
-    result = run_pysim_frames([(gray, cfg)], cfg,
-                              line_memory=partial(LineMemory, latency=2))[0]
+    fabric = Fabric(line_memory=partial(LineMemory, latency=2))
+    result = run_pysim_frames([(gray, cfg)], cfg, fabric=fabric)[0]
     assert_bit_exact(result, gray, cfg)
     assert np.all(np.diff(result.pixel_cycles.ravel()) == 1)
     latency = int(result.pixel_cycles[0, 0])
     w = gray.shape[1]
-    slower = HarrisDetector(cfg, line_memory=partial(LineMemory, latency=2)).latency
+    slower = HarrisDetector(cfg, fabric=fabric).latency
     assert latency == slower.at(w) == HarrisDetector(cfg).latency.at(w) + 3
 
 
@@ -110,30 +112,26 @@ def test_verilog_export(taps):
 def test_squares_from_logic_are_bit_exact(config, budget):
     # The iCE40 build: a 3×3 window's 12 multipliers on the UP5K's 8 DSPs.
     gray = extremes(10, 14)["noise"]
-    dut = HarrisDetector(config, taps=True, dsp_multipliers=budget)
+    fabric = Fabric(dsp_multipliers=budget)
+    dut = HarrisDetector(config, fabric=fabric, taps=True)
     assert dut.lut_squares == HarrisDetector.multipliers(config) - budget
-    result = run_pysim_frames([(gray, config)], config, dsp_multipliers=budget)[0]
+    result = run_pysim_frames([(gray, config)], config, fabric=fabric)[0]
     assert_bit_exact(result, gray, config)
 
 
 @pytest.mark.parametrize("config", CONFIGS, ids=["g5", "g3"])
-def test_window_mask_after_the_registers_and_registered_writes_are_bit_exact(config):
+def test_the_ecp5_fabric_is_bit_exact(config):
     # The ULX3S build zeroes the windows outside the line after their registers, and its line
-    # buffers write from registers; lines of 1 to 3 pixels reread a column before its write.
+    # buffers write from registers and read in two clocks; lines of 1 to 3 pixels reread a
+    # column before its write.
     for gray in (crop("camera", 12, 20), crop("coffee", 3, 9), crop("coffee", 1, 6)):
-        result = run_pysim_frames([(gray, config)], config, stall=0.2, seed=3,
-                                  registered_mask=False, registered_write=True)[0]
+        result = run_pysim_frames([(gray, config)], config, stall=0.2, seed=3, fabric=ECP5)[0]
         assert_bit_exact(result, gray, config)
 
 
-def test_init_wrong_registered_mask():
-    with pytest.raises(TypeError, match="Registered mask must be a bool, not 'no'"):
-        HarrisDetector(CONFIGS[1], registered_mask="no")
-
-
-def test_init_wrong_registered_write():
-    with pytest.raises(TypeError, match="Registered write must be a bool, not 'no'"):
-        HarrisDetector(CONFIGS[1], registered_write="no")
+def test_init_wrong_fabric():
+    with pytest.raises(TypeError, match="Fabric must be a Fabric, not 'ecp5'"):
+        HarrisDetector(CONFIGS[1], fabric="ecp5")
 
 
 def test_init_wrong_config():
@@ -141,14 +139,14 @@ def test_init_wrong_config():
         HarrisDetector({"max_width": 64})
 
 
-@pytest.mark.parametrize("budget, error, message", [
-    (8.0, TypeError, "DSP multiplier count must be an integer or None, not 8.0"),
-    (5, ValueError, "DSP multiplier count must be at least 6 for a 3×3 window, not 5"),
-    (-1, ValueError, "DSP multiplier count must be at least 6 for a 3×3 window, not -1"),
-])
-def test_init_wrong_dsp_multipliers(budget, error, message):
-    with pytest.raises(error, match=message):
-        HarrisDetector(CONFIGS[1], dsp_multipliers=budget)
+@pytest.mark.parametrize("config, budget, least", [(CONFIGS[1], 5, 6), (CONFIGS[1], 0, 6),
+                                                   (CONFIGS[0], 7, 8)])
+def test_init_too_few_dsp_multipliers(config, budget, least):
+    # The squares can do without multipliers, the cross products and the score cannot.
+    size = f"{config.gaussian}×{config.gaussian}"
+    with pytest.raises(ValueError, match=f"The fabric's DSP multipliers must be at least "
+                                         f"{least} for a {size} window, not {budget}"):
+        HarrisDetector(config, fabric=Fabric(dsp_multipliers=budget))
 
 
 def test_init_wrong_taps():
@@ -157,8 +155,9 @@ def test_init_wrong_taps():
 
 
 def test_properties():
-    dut = HarrisDetector(CONFIGS[1], taps=True, dsp_multipliers=8)
-    assert (dut.config, dut.taps, dut.lut_squares) == (CONFIGS[1], True, 4)
+    fabric = Fabric(dsp_multipliers=8)
+    dut = HarrisDetector(CONFIGS[1], fabric=fabric, taps=True)
+    assert (dut.config, dut.fabric, dut.taps, dut.lut_squares) == (CONFIGS[1], fabric, True, 4)
 
 
 # The front-end units: sub-pixel offsets, grid selection and budget, on whole frames.
@@ -167,13 +166,13 @@ FRONT = HarrisConfig(max_width=32, gaussian=3, cell=8, per_cell=3, subpixel=True
                      budget_unit=True)
 
 
-def run_frames(frames, *, stall=0.0, seed=0, config=FRONT, cycle_limit=None, **detector):
+def run_frames(frames, *, stall=0.0, seed=0, config=FRONT, cycle_limit=None, fabric=Fabric()):
     """Frames back to back through the detector, each with its run-time parameters on the
     ports from its first pixel; per frame the corner records (N×5) and the closing record's
     threshold, and the cycles at which the taps came out. With ``cycle_limit`` the run stops
     there, closed or not: a design that stops cannot hang the test.
     """
-    dut = HarrisDetector(config, taps=True, **detector)
+    dut = HarrisDetector(config, fabric=fabric, taps=True)
     rng = random.Random(seed)
     got, taps = [], []
 
@@ -246,12 +245,12 @@ def test_front_end_under_stalls():
 
 
 def test_front_end_as_the_ulx3s_builds_it_under_stalls():
-    # Windows zeroed after their registers, line buffers writing from registers; a 2-pixel-wide
-    # frame rereads each column before its write.
+    # Windows zeroed after their registers, line buffers writing from registers, memories read
+    # in two clocks, the selection's banks fed from registers; a 2-pixel-wide frame rereads
+    # each column before its write.
     config = replace(FRONT, gaussian=5)
     frames = [(crop("camera", 16, 24), config), (crop("coffee", 2, 12), config.at(budget=3))]
-    assert_front_exact(frames, config=config, stall=0.3, seed=5, registered_mask=False,
-                       registered_write=True)
+    assert_front_exact(frames, config=config, stall=0.3, seed=5, fabric=ECP5)
 
 
 @pytest.mark.parametrize("name", list(extremes(2, 2)))
@@ -280,7 +279,7 @@ def test_front_end_all_maxima_waits_for_the_frame_before_to_leave(latency):
               (a, FRONT.at(budget=20)), (b, FRONT.at(budget=8, all_maxima=True)),
               (b, FRONT.at(budget=8))]
     assert_front_exact(frames, cycle_limit=6000,          # about 3 300 when it works
-                       line_memory=partial(LineMemory, latency=latency))
+                       fabric=Fabric(line_memory=partial(LineMemory, latency=latency)))
 
 
 def test_front_end_keeps_one_pixel_per_clock_on_the_checkerboard():

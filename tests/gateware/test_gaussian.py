@@ -3,6 +3,7 @@ import pytest
 from amaranth.hdl import unsigned
 
 from harris_fpga import fixedpoint as fx, model
+from harris_fpga.gateware.fabric import Fabric
 from harris_fpga.gateware.gaussian import Gaussian
 from harris_fpga.gateware.square import Square
 from harris_fpga.gateware.xy_gradient import XYGradient
@@ -35,13 +36,14 @@ def product_images():
     yield "intermediate", {"ixx": ix * ix, "iyy": iy * iy, "ixy": ix * iy}
 
 
-@pytest.mark.parametrize("registered_mask", [True, False], ids=["registered", "after"])
+@pytest.mark.parametrize("mask_after", [False, True], ids=["masked_in", "mask_after"])
 @pytest.mark.parametrize("size", [3, 5])
 @pytest.mark.parametrize("name,products", list(product_images()))
-def test_against_model(size, name, products, registered_mask):
+def test_against_model(size, name, products, mask_after):
     layout = Square(XYGradient(rows=size, taps=True).output_layout, rows=size,
                     taps=True).output_layout
-    dut = Gaussian(layout, size=size, taps=True, registered_mask=registered_mask)
+    dut = Gaussian(layout, size=size, taps=True,
+                   fabric=Fabric(mask_after_window_registers=mask_after))
     payloads = column_payloads(products, size)
     out = run_unit(dut, payloads, len(payloads), stall=0.25)
     h, w = products["ixx"].shape
@@ -76,9 +78,9 @@ def test_init_wrong_input_layout():
         Gaussian(_square_layout(5), size=3)
 
 
-def test_init_wrong_registered_mask():
-    with pytest.raises(TypeError, match="Registered mask must be a bool, not None"):
-        Gaussian(_square_layout(3), size=3, registered_mask=None)
+def test_init_wrong_fabric():
+    with pytest.raises(TypeError, match="Fabric must be a Fabric, not None"):
+        Gaussian(_square_layout(3), size=3, fabric=None)
 
 
 def test_init_wrong_taps():

@@ -3,8 +3,10 @@ import pytest
 from amaranth.lib import data
 
 from harris_fpga import HarrisConfig, fixedpoint as fx, model
+from harris_fpga.gateware.fabric import Fabric
 from harris_fpga.gateware.gaussian import Gaussian
 from harris_fpga.gateware.harris import HarrisExtractor
+from harris_fpga.gateware.multiplier import PipelinedMultiplier
 from harris_fpga.gateware.square import Square
 from harris_fpga.gateware.xy_gradient import XYGradient
 from tests.streams import run_unit
@@ -61,9 +63,19 @@ def test_init_wrong_taps():
         HarrisExtractor(_gaussian_layout(taps=True))
 
 
+class _FastMultiplier(PipelinedMultiplier):
+    latency = 1
+
+
+def test_init_wrong_multiplier_latency():
+    with pytest.raises(ValueError, match="Multiplier latency must be 2, not 1"):
+        HarrisExtractor(_gaussian_layout(), fabric=Fabric(multiplier=_FastMultiplier))
+
+
 def test_properties():
     config = HarrisConfig(k="1/16")
-    dut = HarrisExtractor(_gaussian_layout(taps=True), config=config, taps=True)
-    assert (dut.config, dut.taps) == (config, True)
+    fabric = Fabric(dsp_multipliers=12)
+    dut = HarrisExtractor(_gaussian_layout(taps=True), config=config, taps=True, fabric=fabric)
+    assert (dut.config, dut.taps, dut.fabric) == (config, True, fabric)
     assert [name for name, _ in dut.output_layout] == ["score", "taps"]
     assert [name for name, _ in dut.output_layout["taps"].shape] == list(model.STAGES[:9])

@@ -5,6 +5,7 @@ import pytest
 from amaranth.lib import data
 
 from harris_fpga import fixedpoint as fx, model
+from harris_fpga.gateware.fabric import Fabric
 from harris_fpga.gateware.line_memory import LineMemory
 from harris_fpga.gateware.nms import NonMaxSuppression
 from tests.streams import frame_payloads, run_unit
@@ -64,9 +65,15 @@ def test_init_wrong_max_width(max_width, error, message):
         NonMaxSuppression(LAYOUT, max_width=max_width)
 
 
+def test_init_wrong_fabric():
+    with pytest.raises(TypeError, match="Fabric must be a Fabric, not 'generic'"):
+        NonMaxSuppression(LAYOUT, max_width=16, fabric="generic")
+
+
 def test_properties():
-    dut = NonMaxSuppression(LAYOUT, max_width=16)
-    assert dut.max_width == 16
+    fabric = Fabric(line_write_from_register=True)
+    dut = NonMaxSuppression(LAYOUT, max_width=16, fabric=fabric)
+    assert (dut.max_width, dut.fabric) == (16, fabric)
     assert [name for name, _ in dut.output_layout] == ["score", "is_max", "taps"]
 
 
@@ -78,7 +85,7 @@ def test_frames_of_every_shape_back_to_back(latency):
     shapes = [(1, 1), (3, 1), (1, 5), (2, 4), (5, 2), (6, 7), (4, 16)]
     frames = [rng.integers(-3, 4, shape) for shape in shapes]
     dut = NonMaxSuppression(LAYOUT, max_width=16,
-                            line_memory=partial(LineMemory, latency=latency))
+                            fabric=Fabric(line_memory=partial(LineMemory, latency=latency)))
     payloads = [p for f in frames for p in frame_payloads([[{"score": int(s)} for s in row]
                                                            for row in f])]
     out = run_unit(dut, payloads, len(payloads), stall=0.3, seed=latency)

@@ -2,6 +2,7 @@ import numpy as np
 import pytest
 from amaranth.hdl import unsigned
 
+from harris_fpga.gateware.fabric import Fabric
 from harris_fpga.gateware.pmu import PixelManagementUnit
 from tests.streams import frame_payloads, run_unit
 
@@ -15,9 +16,12 @@ def expected_windows(img, cols):
             for y in range(h) for x in range(w)]
 
 
-@pytest.fixture(params=[dict(registered_mask=True), dict(registered_mask=False),
-                        dict(registered_mask=False, registered_flush=True)],
-                ids=["registered_mask", "mask_after", "registered_flush"])
+_AFTER = Fabric(mask_after_window_registers=True)
+
+
+@pytest.fixture(params=[dict(fabric=Fabric()), dict(fabric=_AFTER),
+                        dict(fabric=_AFTER, flush_from_flip_flop=True)],
+                ids=["masked_in", "mask_after", "flush_from_flip_flop"])
 def options(request):
     """Both places of the zeroing, and the flush flag in a flip-flop, give the same windows."""
     return request.param
@@ -82,17 +86,19 @@ def test_init_wrong_zero_outside():
         PixelManagementUnit(unsigned(8), cols=3, zero_outside=0)
 
 
-def test_init_wrong_registered_mask():
-    with pytest.raises(TypeError, match="Registered mask must be a bool, not 1"):
-        PixelManagementUnit(unsigned(8), cols=3, registered_mask=1)
+def test_init_wrong_fabric():
+    with pytest.raises(TypeError, match="Fabric must be a Fabric, not 1"):
+        PixelManagementUnit(unsigned(8), cols=3, fabric=1)
 
 
-def test_init_wrong_registered_flush():
-    with pytest.raises(TypeError, match="Registered flush must be a bool, not 1"):
-        PixelManagementUnit(unsigned(8), cols=3, registered_flush=1)
+def test_init_wrong_flush_from_flip_flop():
+    with pytest.raises(TypeError, match="Flush from a flip-flop must be a bool, not 1"):
+        PixelManagementUnit(unsigned(8), cols=3, flush_from_flip_flop=1)
 
 
 def test_properties():
-    dut = PixelManagementUnit(unsigned(4), cols=5, zero_outside=False, registered_mask=False)
-    assert (dut.shape, dut.cols, dut.zero_outside, dut.registered_mask) == (
-        unsigned(4), 5, False, False)
+    fabric = Fabric(mask_after_window_registers=True)
+    dut = PixelManagementUnit(unsigned(4), cols=5, zero_outside=False, flush_from_flip_flop=True,
+                              fabric=fabric)
+    assert (dut.shape, dut.cols, dut.zero_outside, dut.flush_from_flip_flop, dut.fabric) == (
+        unsigned(4), 5, False, True, fabric)

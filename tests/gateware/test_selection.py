@@ -5,12 +5,21 @@ import pytest
 from amaranth.lib import data
 
 from harris_fpga import HarrisConfig, fixedpoint as fx, model
+from harris_fpga.boards.fabrics import ECP5
+from harris_fpga.gateware.fabric import Fabric
 from harris_fpga.gateware.line_memory import LineMemory
 from harris_fpga.gateware.selection import GridSelection
 from tests.streams import frame_payloads, run_unit
 
 LAYOUT = data.StructLayout({"score": fx.SCORE, "mask": 1, "dx": fx.OFFSET, "dy": fx.OFFSET,
                             "taps": data.StructLayout({})})
+
+#: Banks of every latency from 1 to 3: the generic memory, a slower one, the generic one with
+#: its inputs in registers, and the ECP5's (a block RAM's output register, then the inputs').
+#: A longer latency lengthens the fill path, whose forwarding must still hand each corner the
+#: writes of those ahead of it.
+BANKS = {"generic": Fabric(), "latency_3": Fabric(line_memory=partial(LineMemory, latency=3)),
+         "registered": Fabric(bank_inputs_registered=True), "ecp5": ECP5}
 
 
 def pixels(scores, threshold=0, seed=0):
@@ -29,10 +38,10 @@ def pixels(scores, threshold=0, seed=0):
 
 
 def run(frames, *, cell, per_cell, all_maxima=False, threshold=0, stall=0.0, max_width=24,
-        latency=1):
+        fabric=Fabric()):
     """Several frames back to back; the records of each, and its closing record."""
     dut = GridSelection(LAYOUT, max_width=max_width, cell=cell, per_cell=per_cell,
-                        line_memory=partial(LineMemory, latency=latency))
+                        fabric=fabric)
     payloads, want = [], []
     config = HarrisConfig(cell=cell, per_cell=per_cell, all_maxima=all_maxima, subpixel=True)
     for k, scores in enumerate(frames):
@@ -62,13 +71,11 @@ def scores_of(shape, seed, lo=-50, hi=1000):
     return np.random.default_rng(seed).integers(lo, hi, shape)
 
 
-@pytest.mark.parametrize("latency", [1, 2, 3])
+@pytest.mark.parametrize("banks", list(BANKS))
 @pytest.mark.parametrize("cell,per_cell", [(2, 1), (3, 2), (4, 3), (8, 4), (5, 16), (32, 2)])
-def test_against_model(cell, per_cell, latency):
-    # A memory of longer latency (a block RAM with its output register) lengthens the fill
-    # path, whose forwarding must still hand each corner the writes of those ahead of it.
+def test_against_model(cell, per_cell, banks):
     frames = [scores_of((13, 19), 1), scores_of((7, 24), 2), scores_of((1, 5), 3)]
-    got, want = run(frames, cell=cell, per_cell=per_cell, stall=0.3, latency=latency)
+    got, want = run(frames, cell=cell, per_cell=per_cell, stall=0.3, fabric=BANKS[banks])
     for (records, closing), w, scores in zip(got, want, frames):
         np.testing.assert_array_equal(records, w)
         h, wd = scores.shape
@@ -89,35 +96,36 @@ def test_all_maxima_pass_in_raster_order_with_the_threshold():
     assert got[0][1][2] == 300 and len(want[0]) > 4
 
 
-@pytest.mark.parametrize("latency", [1, 2])
-def test_one_cell_wide_frame_with_corners_across_line_ends(latency):
+@pytest.mark.parametrize("banks", ["generic", "ecp5"])
+def test_one_cell_wide_frame_with_corners_across_line_ends(banks):
     # Corners at the end of one line and the start of the next fall in the same cell only
     # when the frame is one cell wide.
     scores = np.array([[0, 0, 9], [8, 0, 0], [0, 0, 7], [6, 0, 0]])
-    got, want = run([scores, scores], cell=4, per_cell=3, latency=latency)
+    got, want = run([scores, scores], cell=4, per_cell=3, fabric=BANKS[banks])
     for (records, _), w in zip(got, want):
         np.testing.assert_array_equal(records, w)
     assert len(want[0]) == 3
 
 
-@pytest.mark.parametrize("latency", [1, 2])
+@pytest.mark.parametrize("banks", ["generic", "ecp5"])
 @pytest.mark.parametrize("name", ["narrow", "wide", "column"])
-def test_bands_back_to_back_under_back_pressure(name, latency):
+def test_bands_back_to_back_under_back_pressure(name, banks):
     # Dense corners and heavy output stalls make the emitter lag the fill path by a band; a
     # 1-pixel column has bands of two pixels, shorter than the fill path.
     shape = {"narrow": (16, 3), "wide": (12, 24), "column": (9, 1)}[name]
     scores = np.indices(shape).sum(axis=0) % 2 * 5 + scores_of(shape, 9, 0, 3)
-    got, want = run([scores, scores[::-1]], cell=2, per_cell=2, stall=0.7, latency=latency)
+    got, want = run([scores, scores[::-1]], cell=2, per_cell=2, stall=0.7,
+                    fabric=BANKS[banks])
     for (records, _), w in zip(got, want):
         np.testing.assert_array_equal(records, w)
 
 
-@pytest.mark.parametrize("latency", [1, 2, 3])
-def test_bands_shorter_than_the_fill_path(latency):
+@pytest.mark.parametrize("banks", list(BANKS))
+def test_bands_shorter_than_the_fill_path(banks):
     # A 1-pixel column in 2-pixel cells: a band is two pixels, so, with no stall, a band's
     # first pixel arrives before the band two ahead of it in the same bank has been written.
     scores = np.array([[5], [0], [4], [0], [6], [0], [3], [0], [7]])
-    got, want = run([scores, scores], cell=2, per_cell=1, latency=latency)
+    got, want = run([scores, scores], cell=2, per_cell=1, fabric=BANKS[banks])
     for (records, _), w in zip(got, want):
         np.testing.assert_array_equal(records, w)
     assert len(want[0]) == 5
@@ -128,3 +136,17 @@ def test_bands_shorter_than_the_fill_path(latency):
 def test_init_wrong_arguments(kwargs, match):
     with pytest.raises(ValueError, match=match):
         GridSelection(LAYOUT, max_width=8, **{"cell": 4, "per_cell": 1, **kwargs})
+
+
+def test_init_wrong_fabric():
+    with pytest.raises(TypeError, match="Fabric must be a Fabric, not None"):
+        GridSelection(LAYOUT, max_width=8, cell=4, per_cell=1, fabric=None)
+
+
+def test_banks_follow_the_fabric():
+    # The inputs' registers cost a clock of the bank's latency, only where the fabric asks.
+    for fabric, latency in ((Fabric(), 1), (BANKS["registered"], 2), (ECP5, 3)):
+        dut = GridSelection(LAYOUT, max_width=8, cell=4, per_cell=1, fabric=fabric)
+        assert dut.fabric is fabric
+        banks = [dut.elaborate(None).submodules[f"bank{b}"] for b in range(2)]
+        assert [bank.latency for bank in banks] == [latency, latency]

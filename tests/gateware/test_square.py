@@ -4,6 +4,8 @@ from amaranth.lib import data
 from amaranth.sim import Simulator
 
 from harris_fpga import fixedpoint as fx
+from harris_fpga.gateware.fabric import Fabric
+from harris_fpga.gateware.multiplier import PipelinedMultiplier
 from harris_fpga.gateware.square import LogicSquare, Square
 from harris_fpga.gateware.xy_gradient import XYGradient
 from tests.streams import run_unit
@@ -70,9 +72,21 @@ def test_init_wrong_taps():
         Square(XYGradient(rows=ROWS).output_layout, rows=ROWS, taps=None)
 
 
+class _SlowMultiplier(PipelinedMultiplier):
+    latency = 3
+
+
+def test_init_wrong_multiplier_latency():
+    # The logic squares and the row flags beside the products take two clocks.
+    with pytest.raises(ValueError, match="Multiplier latency must be 2, not 3"):
+        Square(XYGradient(rows=ROWS).output_layout, rows=ROWS,
+               fabric=Fabric(multiplier=_SlowMultiplier))
+
+
 def test_properties():
-    dut = Square(XYGradient(rows=ROWS).output_layout, rows=ROWS, lut_squares=3)
-    assert (dut.rows, dut.lut_squares, dut.taps) == (ROWS, 3, False)
+    fabric = Fabric(dsp_multipliers=3)
+    dut = Square(XYGradient(rows=ROWS).output_layout, rows=ROWS, lut_squares=3, fabric=fabric)
+    assert (dut.rows, dut.lut_squares, dut.taps, dut.fabric) == (ROWS, 3, False, fabric)
     assert [name for name, _ in dut.output_layout] == ["ixx", "iyy", "ixy", "taps"]
 
 

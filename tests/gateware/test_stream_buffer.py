@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 from amaranth.hdl import unsigned
 
+from harris_fpga.gateware.fabric import Fabric
 from harris_fpga.gateware.line_memory import LineMemory
 from harris_fpga.gateware.stream import Latency
 from harris_fpga.gateware.stream_buffer import StreamBuffer
@@ -24,10 +25,11 @@ def expected_columns(img, rows, lag=None):
 
 
 def run_frames(frames, rows, max_width, stall=0.0, seed=0, latency=1, lag=None, gated=True,
-               registered_write=False):
-    dut = StreamBuffer(unsigned(8), rows=rows, max_width=max_width, lag=lag,
-                       line_memory=partial(LineMemory, latency=latency), gated=gated,
-                       registered_write=registered_write)
+               from_register=False):
+    fabric = Fabric(line_memory=partial(LineMemory, latency=latency),
+                    line_write_from_register=from_register)
+    dut = StreamBuffer(unsigned(8), rows=rows, max_width=max_width, lag=lag, gated=gated,
+                       fabric=fabric)
     payloads = [p for f in frames for p in frame_payloads(f.tolist())]
     if gated:
         return run_unit(dut, payloads, len(payloads), stall=stall, seed=seed)
@@ -54,45 +56,46 @@ def check(out, frames, rows, lag=None):
         assert (got.eol, got.eof) == (mark["eol"], mark["eof"])
 
 
-@pytest.mark.parametrize("registered_write", [False, True])
+@pytest.mark.parametrize("from_register", [False, True])
 @pytest.mark.parametrize("rows", [3, 5, 7])
-def test_random_frame(rows, registered_write):
+def test_random_frame(rows, from_register):
     img = np.random.default_rng(rows).integers(0, 256, (6, 8))
-    check(run_frames([img], rows, 8, registered_write=registered_write), [img], rows)
+    check(run_frames([img], rows, 8, from_register=from_register), [img], rows)
 
 
-@pytest.mark.parametrize("registered_write", [False, True])
+@pytest.mark.parametrize("from_register", [False, True])
 @pytest.mark.parametrize("shape", [(1, 1), (1, 6), (5, 1), (2, 8)])
-def test_lower_and_upper_sizes(shape, registered_write):
+def test_lower_and_upper_sizes(shape, from_register):
     # A single pixel, one line, one column, and a full-width frame shorter than the window.
     img = np.full(shape, 255)
-    check(run_frames([img], 5, 8, registered_write=registered_write), [img], 5)
+    check(run_frames([img], 5, 8, from_register=from_register), [img], 5)
 
 
-@pytest.mark.parametrize("registered_write", [False, True])
+@pytest.mark.parametrize("from_register", [False, True])
 @pytest.mark.parametrize("latency", [1, 2, 3])
-def test_frames_of_different_sizes_back_to_back_with_stalls(latency, registered_write):
+def test_frames_of_different_sizes_back_to_back_with_stalls(latency, from_register):
     # Lines of 1 and 2 pixels: a column is read again before its rewrite has reached the
     # memory.
     rng = np.random.default_rng(7)
     frames = [rng.integers(0, 256, (4, 8)), rng.integers(0, 256, (7, 3)), np.zeros((2, 5), int),
               rng.integers(0, 256, (6, 1)), rng.integers(0, 256, (5, 2))]
     check(run_frames(frames, 5, 8, stall=0.4, seed=3, latency=latency,
-                     registered_write=registered_write), frames, 5)
+                     from_register=from_register), frames, 5)
 
 
-@pytest.mark.parametrize("registered_write", [False, True])
-def test_ungated_frames_one_at_a_time_with_stalls(registered_write):
+@pytest.mark.parametrize("from_register", [False, True])
+def test_ungated_frames_one_at_a_time_with_stalls(from_register):
     rng = np.random.default_rng(8)
     frames = [rng.integers(0, 256, (4, 8)), rng.integers(0, 256, (3, 1)), np.full((5, 6), 255)]
     check(run_frames(frames, 5, 8, stall=0.3, seed=2, gated=False,
-                     registered_write=registered_write), frames, 5)
+                     from_register=from_register), frames, 5)
 
 
 def test_latency():
     assert StreamBuffer(unsigned(8), rows=5, max_width=8).latency == Latency(lines=2, cycles=3)
+    slower = Fabric(line_memory=partial(LineMemory, latency=2))
     assert StreamBuffer(unsigned(8), rows=7, max_width=8, lag=1,
-                        line_memory=partial(LineMemory, latency=2)).latency == Latency(1, 4)
+                        fabric=slower).latency == Latency(1, 4)
 
 
 @pytest.mark.parametrize("rows, lag", [(2, 1), (2, 0), (3, 0), (3, 2), (4, 3)])
@@ -141,12 +144,13 @@ def test_init_wrong_gated():
         StreamBuffer(unsigned(8), rows=3, max_width=4, gated=0)
 
 
-def test_init_wrong_registered_write():
-    with pytest.raises(TypeError, match="Registered write must be a bool, not 1"):
-        StreamBuffer(unsigned(8), rows=3, max_width=4, registered_write=1)
+def test_init_wrong_fabric():
+    with pytest.raises(TypeError, match="Fabric must be a Fabric, not True"):
+        StreamBuffer(unsigned(8), rows=3, max_width=4, fabric=True)
 
 
 def test_properties():
-    dut = StreamBuffer(unsigned(8), rows=5, max_width=9)
-    assert (dut.shape, dut.rows, dut.lag, dut.max_width, dut.gated) == (unsigned(8), 5, 2, 9,
-                                                                          True)
+    fabric = Fabric(line_write_from_register=True)
+    dut = StreamBuffer(unsigned(8), rows=5, max_width=9, fabric=fabric)
+    assert (dut.shape, dut.rows, dut.lag, dut.max_width, dut.gated, dut.fabric) == (
+        unsigned(8), 5, 2, 9, True, fabric)

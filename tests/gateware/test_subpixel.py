@@ -3,16 +3,17 @@ import pytest
 from amaranth.lib import data
 
 from harris_fpga import HarrisConfig, fixedpoint as fx, model
+from harris_fpga.gateware.fabric import Fabric
 from harris_fpga.gateware.subpixel import SubPixel
 from tests.streams import frame_payloads, run_unit
 
 LAYOUT = data.StructLayout({"score": fx.SCORE, "taps": data.StructLayout({})})
 
 
-def run(scores, stall=0.0, *, registered_mask=True):
+def run(scores, stall=0.0, *, fabric=Fabric()):
     """The offsets the hardware gives every pixel, and the scores it passes on."""
     payloads = frame_payloads([[{"score": int(s)} for s in row] for row in scores])
-    unit = SubPixel(LAYOUT, max_width=16, registered_mask=registered_mask)
+    unit = SubPixel(LAYOUT, max_width=16, fabric=fabric)
     out = run_unit(unit, payloads, len(payloads), stall=stall)
     h, w = scores.shape
     field = lambda name: np.array([getattr(o.value, name) for o in out]).reshape(h, w)
@@ -41,9 +42,11 @@ def frames():
 
 
 @pytest.mark.parametrize("name,scores", list(frames()))
-@pytest.mark.parametrize("registered_mask", [True, False])
-def test_against_model(name, scores, registered_mask):
-    score, dx, dy = run(scores, stall=0.3, registered_mask=registered_mask)
+@pytest.mark.parametrize("mask_after", [False, True], ids=["masked_in", "mask_after"])
+def test_against_model(name, scores, mask_after):
+    # The window's zeroing in its registers or after them gives the same offsets.
+    score, dx, dy = run(scores, stall=0.3,
+                        fabric=Fabric(mask_after_window_registers=mask_after))
     np.testing.assert_array_equal(score, scores)
     want_dx, want_dy = every_pixel(scores)
     np.testing.assert_array_equal(dx, want_dx)

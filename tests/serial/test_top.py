@@ -6,6 +6,8 @@ from amaranth.sim import Simulator
 from skimage import data
 
 from harris_fpga import HarrisConfig
+from harris_fpga.boards.fabrics import ICE40_UP5K
+from harris_fpga.gateware.fabric import Fabric
 from harris_fpga.link.protocol import (RecordDecoder, StartRecord, encode_frame, encode_header,
                                        pixel_crc)
 from harris_fpga.link.simlink import SimulatedLink, uart_reader, uart_write
@@ -239,7 +241,9 @@ def test_busy_and_error_follow_the_start_and_end_records():
     (dict(idle_timeout=0), ValueError, "Idle timeout must be a positive number"),
     (dict(clk_freq=None), TypeError, "Clock frequency must be a number, not None"),
     (dict(baud=2.5e6), ValueError, "off at 6000000.0 Hz"),
-    (dict(dsp_multipliers=2), ValueError, "DSP multiplier count must be at least 6"),
+    (dict(fabric=Fabric(dsp_multipliers=2)), ValueError,
+     "The fabric's DSP multipliers must be at least 6"),
+    (dict(fabric=None), TypeError, "Fabric must be a Fabric, not None"),
 ])
 def test_init_wrong_serial_detector(kwargs, error, message):
     args = dict(config=CONFIG, clk_freq=6e6, baud=3e6) | kwargs
@@ -248,6 +252,7 @@ def test_init_wrong_serial_detector(kwargs, error, message):
 
 
 def test_properties():
-    dut = SerialDetector(config=CONFIG, clk_freq=6e6, baud=3e6, rx_depth=64)
+    dut = SerialDetector(config=CONFIG, clk_freq=6e6, baud=3e6, rx_depth=64, fabric=ICE40_UP5K)
     assert (dut.config, dut.clk_freq, dut.baud, dut.rx_depth) == (CONFIG, 6e6, 3e6, 64)
+    assert dut.fabric is dut.detector.fabric is ICE40_UP5K
     assert (dut.divisor, dut.idle_cycles) == (2, 600_000)
