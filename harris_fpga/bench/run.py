@@ -10,6 +10,7 @@ from datetime import datetime, UTC
 from importlib import metadata
 from pathlib import Path
 
+from ..boards import board_fabric
 from ..config import HarrisConfig
 from ..outputs import config_dict
 from .agreement import photo_agreement
@@ -128,9 +129,9 @@ def _boards(plan, boards_dir, log):
 def _board_frame_rates(board, log):
     """Frame rates at the board's fmax, from cycles measured on the board's own design.
 
-    The latency, and so the frame period without blanking, depends on the window size and the
-    front-end units, so each video mode that fits is simulated on the configuration the board
-    was built with.
+    The latency, and so the frame period without blanking, depends on the window size, the
+    front-end units and the fabric's latencies, so each video mode that fits is simulated on
+    the configuration the board was built with, on the board's fabric.
     """
     config = HarrisConfig(max_width=board["max_width"], gaussian=board["gaussian"],
                           cell=board.get("cell"), per_cell=board.get("per_cell", 1),
@@ -138,7 +139,8 @@ def _board_frame_rates(board, log):
                           budget_unit=board.get("budget_unit", False))
     sizes = [size for size in VIDEO_MODES if size[0] <= config.max_width]
     log(f"boards: {board['board']}'s design on {len(sizes)} video mode(s)")
-    cycles = measure_throughput(sizes, [0.0], cache_dirs={}, log=log, config=config)
+    cycles = measure_throughput(sizes, [0.0], cache_dirs={}, log=log, config=config,
+                                fabric=board_fabric(board["board"])) if sizes else []
     return frame_rates(board["fmax_mhz"], board["max_width"], cycles)
 
 

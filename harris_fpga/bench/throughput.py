@@ -1,6 +1,7 @@
 """Cycles per pixel and latency of the RTL, counted by the Verilator backend."""
 
 from ..config import HarrisConfig
+from ..gateware.fabric import Fabric
 from ..sim.verilator import run_verilator
 from .frames import frame
 
@@ -20,7 +21,7 @@ def design_for(width, gaussian=HarrisConfig.gaussian):
                      f"not {width}")
 
 
-def measure_throughput(sizes, stalls, *, cache_dirs, log, config=None):
+def measure_throughput(sizes, stalls, *, cache_dirs, log, config=None, fabric=Fabric()):
     """Simulate one frame of each size at each stall probability.
 
     Cycle counts do not vary from run to run, so each case is simulated once.
@@ -37,6 +38,8 @@ def measure_throughput(sizes, stalls, *, cache_dirs, log, config=None):
         Progress messages.
     config : HarrisConfig, optional
         The design to simulate; by default :func:`design_for` each frame's width.
+    fabric : Fabric
+        How the design is built: a board's, for that board's cycles.
 
     Returns
     -------
@@ -54,7 +57,7 @@ def measure_throughput(sizes, stalls, *, cache_dirs, log, config=None):
             log(f"throughput: {width}×{height}, stall {stall:g} (Verilator, max width "
                 f"{design.max_width}, {design.gaussian}×{design.gaussian} window)")
             result = run_verilator(gray, design, stall=stall, seed=1,
-                                   cache_dir=cache_dirs.get(design))
+                                   cache_dir=cache_dirs.get(design), fabric=fabric)
             latency = int(result.pixel_cycles[0, 0])
             rows.append(dict(width=width, height=height, max_width=design.max_width,
                              gaussian=design.gaussian, stall=stall, pixels=result.pixels,

@@ -8,7 +8,7 @@ flow they share.
 import argparse
 import importlib
 
-__all__ = ["board_args", "board_design"]
+__all__ = ["board_args", "board_design", "board_fabric"]
 
 
 def board_args(name, **overrides):
@@ -33,3 +33,10 @@ def board_design(name):
     module = importlib.import_module(f"{__name__}.{name}")
     platform, top, _config, _ = module.make_top(board_args(name))
     return platform, top.link, tuple(module.SYNTH_OPTS)
+
+
+def board_fabric(name):
+    """How board ``name``'s FPGA builds the detector: its
+    :class:`~harris_fpga.gateware.fabric.Fabric`, for a simulation of that board's design.
+    """
+    return importlib.import_module(f"{__name__}.{name}").FABRIC

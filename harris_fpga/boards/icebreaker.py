@@ -37,6 +37,9 @@ from .fabrics import ICE40_UP5K
 DEFAULTS = dict(max_width=1024, gaussian=3, clock_mhz=48.0, baud=3_000_000,
                 seeds=(3, 4, 8, 5, 1, 2), cell=0, per_cell=1, subpixel=False, budget_unit=False)
 
+#: How the UP5K builds the detector: its 8 DSP blocks, the rest of the squares from logic.
+FABRIC = ICE40_UP5K
+
 #: Multipliers on the DSPs, and abc9's flip-flop-aware mapping, which packs into fewer logic
 #: cells than without it.
 SYNTH_OPTS = ["-dsp", "-dff"]
@@ -60,7 +63,7 @@ class ICEBreakerTop(Elaboratable):
     def __init__(self, *, config: HarrisConfig, clock_hz: float, baud: int):
         self.pll = ice40_pll(12e6, clock_hz)
         self.link = SerialDetector(config=config, clk_freq=self.pll.f_out, baud=baud,
-                                   fabric=ICE40_UP5K)
+                                   fabric=FABRIC)
 
     def elaborate(self, platform):
         m = Module()

@@ -39,6 +39,9 @@ DEFAULT_VARIANT = "85F"
 DEFAULTS = dict(max_width=1920, gaussian=5, clock_mhz=150.0, baud=3_000_000, seeds=(1, 3, 2),
                 cell=32, per_cell=8, subpixel=True, budget_unit=True)
 
+#: How the ECP5 builds the detector: its own blocks and the registers 150 MHz needs.
+FABRIC = ECP5
+
 #: synth_ecp5 as it comes: it maps the memories that remain (the receive buffer) and the
 #: logic; the DSP blocks and line memories are already instances.
 SYNTH_OPTS = []
@@ -58,7 +61,7 @@ class ULX3STop(Elaboratable):
     def __init__(self, *, config: HarrisConfig, clock_hz: float, baud: int):
         self.pll = ecp5_pll(25e6, clock_hz)
         self.link = SerialDetector(config=config, clk_freq=self.pll.f_out, baud=baud,
-                                   fabric=ECP5)
+                                   fabric=FABRIC)
 
     def elaborate(self, platform):
         m = Module()

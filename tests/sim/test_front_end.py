@@ -1,11 +1,14 @@
 """Both engines drive the run-time ports (threshold, budget, all-maxima) and capture the
-corner records whole: offsets, and the grid selection's emission order, against the model.
+corner records whole: offsets, and the grid selection's emission order, against the model;
+a board's fabric gives the same results at its own latency.
 """
 
 import numpy as np
 import pytest
 
 from harris_fpga import HarrisConfig
+from harris_fpga.boards.fabrics import ECP5
+from harris_fpga.gateware.core import HarrisDetector
 from harris_fpga.model import harris_sequence
 from harris_fpga.sim import simulate
 from harris_fpga.sim.golden import mismatches
@@ -66,3 +69,25 @@ def test_pysim_frames_must_share_the_design():
     with pytest.raises(ValueError, match="is not the simulated"):
         run_pysim_frames([(gray, FRONT.at(budget=3)), (gray, HarrisConfig(max_width=40))],
                          FRONT)
+
+
+@pytest.mark.parametrize("setting", ["selected", "all_maxima"])
+def test_the_ecp5_fabric_gives_the_same_results_later(setting):
+    # The ULX3S's fabric reads each of the four line memories on a pixel's way to its taps
+    # (the stream buffer's, the sub-pixel unit's, the suppression's line and its answers) a
+    # clock later, its block RAMs' output register, and its selection's banks later still:
+    # every tap leaves exactly that much later, every corner at least that much, and nothing
+    # else changes.
+    config = SETTINGS[setting]
+    gray = crop("astronaut", 16, 24)
+    generic, ecp5 = simulate(gray, config), simulate(gray, config, fabric=ECP5)
+    for name, stage in generic.stages.items():
+        np.testing.assert_array_equal(ecp5.stages[name], stage, err_msg=name)
+    np.testing.assert_array_equal(ecp5.corners, generic.corners)
+    assert ecp5.threshold == generic.threshold
+    later = (HarrisDetector(config, fabric=ECP5).latency.at(gray.shape[1])
+             - HarrisDetector(config).latency.at(gray.shape[1]))
+    assert later == 4
+    np.testing.assert_array_equal(ecp5.pixel_cycles, generic.pixel_cycles + later)
+    assert np.all(ecp5.corner_cycles >= generic.corner_cycles + later)
+    assert ecp5.cycles >= generic.cycles + later

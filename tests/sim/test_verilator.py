@@ -6,6 +6,7 @@ import contextlib
 import os
 import subprocess
 import sys
+from functools import partial
 
 import numpy as np
 import pytest
@@ -15,6 +16,9 @@ from amaranth.lib.memory import Memory
 from amaranth.lib.wiring import In, Out
 
 from harris_fpga import HarrisConfig
+from harris_fpga.boards.fabrics import ECP5
+from harris_fpga.gateware.fabric import Fabric
+from harris_fpga.gateware.line_memory import LineMemory
 from harris_fpga.sim import simulate
 from harris_fpga.sim.verilator import (_VERILATOR_FLAGS, compile_model, model_is_cached,
                                       run_verilator)
@@ -220,17 +224,47 @@ def test_building_is_announced_only_for_a_compile(tmp_path, monkeypatch):
         entered.append(True)
         yield
 
-    def fake_build(config, exe, env, flags, models, final):
-        final.mkdir(parents=True)
-        (final / "harness").write_text("")
-
-    monkeypatch.setattr("harris_fpga.sim.verilator._build", fake_build)
+    monkeypatch.setattr("harris_fpga.sim.verilator._build", _fake_build)
     config = HarrisConfig(max_width=24)
     assert not model_is_cached(config, tmp_path)
     compile_model(config, tmp_path, building=building)
     assert model_is_cached(config, tmp_path)
     compile_model(config, tmp_path, building=building)
     assert entered == [True]
+
+
+def _fake_build(config, fabric, exe, env, flags, models, final):
+    final.mkdir(parents=True)
+    (final / "harness").write_text("")
+
+
+def test_each_fabric_has_a_model_of_its_own(tmp_path, monkeypatch):
+    # The same configuration on another fabric is another design.
+    monkeypatch.setattr("harris_fpga.sim.verilator._build", _fake_build)
+    config = HarrisConfig(max_width=24)
+    generic = compile_model(config, tmp_path)
+    assert not model_is_cached(config, tmp_path, fabric=ECP5)
+    ecp5 = compile_model(config, tmp_path, fabric=ECP5)
+    assert ecp5 != generic and model_is_cached(config, tmp_path, fabric=ECP5)
+    assert compile_model(config, tmp_path, fabric=Fabric()) == generic
+    slower = Fabric(line_memory=partial(LineMemory, latency=2))
+    assert compile_model(config, tmp_path, fabric=slower) not in (generic, ecp5)
+
+
+@pytest.mark.slow(minutes=1)
+def test_a_board_fabric_matches_amaranth_simulator_cycle_for_cycle(tmp_path):
+    # The ULX3S's fabric in both engines: Verilator compiles the Amaranth models its blocks
+    # elaborate to without a platform, as Amaranth's simulator runs them.
+    config = HarrisConfig(max_width=24, gaussian=3)
+    gray = crop("astronaut", 10, 24)
+    fast = run_verilator(gray, config, stall=0.3, seed=2, cache_dir=tmp_path, fabric=ECP5)
+    slow = simulate(gray, config, stall=0.3, seed=2, fabric=ECP5)
+    assert_bit_exact(fast, gray, config)
+    for name, stage in slow.stages.items():
+        np.testing.assert_array_equal(fast.stages[name], stage, err_msg=name)
+    np.testing.assert_array_equal(fast.pixel_cycles, slow.pixel_cycles)
+    np.testing.assert_array_equal(fast.corner_cycles, slow.corner_cycles)
+    assert fast.cycles == slow.cycles
 
 
 def test_stopped_build_leaves_nothing_and_kills_its_tools(tmp_path):
