@@ -7,7 +7,7 @@ from amaranth.lib.wiring import In, Out
 from .. import fixedpoint as fx
 from .fabric import Fabric, check_fabric
 from .layouts import Corner
-from .stream import datapath
+from .stream import REGISTER, datapath
 from .threshold import THRESHOLD
 
 __all__ = ["CornerBudget", "Request", "hist_bin"]
@@ -119,6 +119,9 @@ class CornerBudget(wiring.Component):
     next : Out(stream.Signature(unsigned(31)))
         The frame's threshold, one per request.
     """
+
+    #: Of a corner record passing through: one register.
+    LATENCY = REGISTER
 
     def __init__(self, *, fabric=Fabric()):
         check_fabric(fabric)

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import numbers
 from collections.abc import Callable
 from typing import TYPE_CHECKING
 
@@ -11,9 +10,10 @@ if TYPE_CHECKING:
 
     from ..config import HarrisConfig
     from ..gateware.fabric import Fabric
-    from .result import SimResult
+    from .result import FrameResult, SimResult
+    from .sequence import simulate_sequence
 
-__all__ = ["simulate", "SimResult", "BACKENDS"]
+__all__ = ["simulate", "simulate_sequence", "SimResult", "FrameResult", "BACKENDS"]
 
 BACKENDS = ("pysim", "verilator")
 
@@ -21,9 +21,12 @@ BACKENDS = ("pysim", "verilator")
 def __getattr__(name):
     # Nothing is imported with the package, so that ``python -m harris_fpga.sim`` reaches its
     # own Ctrl-C handling at once.
-    if name == "SimResult":
-        from .result import SimResult
-        return SimResult
+    if name in ("SimResult", "FrameResult"):
+        from . import result
+        return getattr(result, name)
+    if name == "simulate_sequence":
+        from .sequence import simulate_sequence
+        return simulate_sequence
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
@@ -46,7 +49,8 @@ def simulate(gray: np.ndarray, config: HarrisConfig | None = None, backend: str 
         Per-cycle probability, at most :data:`~.stalls.MAX_STALL`, of an input bubble and,
         independently, of output back-pressure. Both engines draw the same pattern.
     seed : int
-        Seed of the stall pattern, in [0, 2**64).
+        Seed of the stall pattern, in [0, 2**64). Neither ``stall`` nor ``seed`` may be a
+        bool, for either engine.
     progress : callable(rows_done, partial SimResult), optional
         Called as each row of taps comes out. The partial result's arrays are the engine's
         own, filled up to that row: copy what must outlive the call.
@@ -71,27 +75,15 @@ def simulate(gray: np.ndarray, config: HarrisConfig | None = None, backend: str 
     ------
     ValueError
         If an argument is out of range.
+    CacheError
+        Verilator only: if the model cache cannot be written (see
+        :func:`.verilator.compile_model`).
     """
-    import numpy as np
-
     from ..config import HarrisConfig
-    from .stalls import MAX_SEED, MAX_STALL
+    from .stalls import check_stall_and_seed
     config = HarrisConfig() if config is None else config
-    gray = np.asarray(gray)
-    if gray.ndim != 2 or gray.dtype != np.uint8 or gray.size == 0:
-        raise ValueError(f"gray must be a non-empty 2-D uint8 array, not {gray.dtype} {gray.shape}")
-    if gray.shape[1] > config.max_width:
-        raise ValueError(f"image is {gray.shape[1]} pixels wide, more than max_width "
-                         f"{config.max_width}")
-    if gray.shape[0] > HarrisConfig.MAX_SIZE:
-        raise ValueError(f"image is {gray.shape[0]} pixels high; corner records hold at most "
-                         f"{HarrisConfig.MAX_SIZE}")
-    if not (isinstance(stall, numbers.Real) and 0.0 <= stall <= MAX_STALL):
-        raise ValueError(f"stall must be a probability in [0, {MAX_STALL}], not {stall!r}")
-    if not (isinstance(seed, numbers.Integral) and 0 <= seed <= MAX_SEED):
-        raise ValueError(f"seed must be an integer in [0, 2**64), not {seed!r}")
-    if backend not in BACKENDS:
-        raise ValueError(f"backend must be one of {', '.join(BACKENDS)}, not {backend!r}")
+    gray = check_image(gray, config)
+    check_stall_and_seed(stall, seed)
     from ..gateware.fabric import Fabric
     fabric = Fabric() if fabric is None else fabric
     if backend == "pysim":
@@ -103,6 +95,24 @@ def simulate(gray: np.ndarray, config: HarrisConfig | None = None, backend: str 
             raise ValueError("a VCD waveform is only written by the pysim backend")
         if wrap is not None:
             raise ValueError("wrap is only for the pysim backend")
-    from .verilator import run_verilator
-    return run_verilator(gray, config, stall=stall, seed=seed, progress=progress,
-                         building=building, fabric=fabric)
+        from .verilator import run_verilator
+        return run_verilator(gray, config, stall=stall, seed=seed, progress=progress,
+                             building=building, fabric=fabric)
+    raise ValueError(f"backend must be one of {', '.join(BACKENDS)}, not {backend!r}")
+
+
+def check_image(gray, config):
+    """``gray`` as an array, if it is a frame ``config``'s design takes; else ValueError."""
+    import numpy as np
+
+    from ..config import HarrisConfig
+    gray = np.asarray(gray)
+    if gray.ndim != 2 or gray.dtype != np.uint8 or gray.size == 0:
+        raise ValueError(f"gray must be a non-empty 2-D uint8 array, not {gray.dtype} {gray.shape}")
+    if gray.shape[1] > config.max_width:
+        raise ValueError(f"image is {gray.shape[1]} pixels wide, more than max_width "
+                         f"{config.max_width}")
+    if gray.shape[0] > HarrisConfig.MAX_SIZE:
+        raise ValueError(f"image is {gray.shape[0]} pixels high; corner records hold at most "
+                         f"{HarrisConfig.MAX_SIZE}")
+    return gray

@@ -13,11 +13,13 @@ import numpy as np
 import pytest
 
 from harris_fpga.bench.__main__ import main
+from harris_fpga.bench.boards import Variant, build_variant
+from harris_fpga.bench.markdown import variants_table
 from harris_fpga.bench.checkerboard import localisation, render_checkerboard
 from harris_fpga.bench.quality import WARPS
 from harris_fpga.bench.references import BUCKETED, DETECTORS
 from harris_fpga.photos import PHOTOS
-from harris_fpga.bench.run import SCHEMA_VERSION
+from harris_fpga.bench.run import SCHEMA_VERSION, _boards, plan
 from harris_fpga.bench.video import VIDEO_MODES, frame_rates
 from harris_fpga.config import HarrisConfig
 
@@ -120,6 +122,31 @@ def test_pysim_rate_schema(tiny_run):
         rate["plain"]["cycles_per_cpu_s"] / rate["front_end"]["cycles_per_cpu_s"])
 
 
+def test_sequence_schema(tiny_run):
+    seq = json.loads((tiny_run[1] / "bench.json").read_text())["sequence"]
+    assert (seq["mode"], seq["frame"], seq["frames"]) == ("test", [32, 20], 4)
+    assert seq["bit_exact"] is True and seq["tapped_bit_exact"] is True
+    assert seq["mismatched_frames"] == []
+    assert seq["active_pixels"] == 4 * 32 * 20
+    # The last frame starts on its period, 3 frames of the test mode's 40×24 cycles in.
+    assert seq["cycles"] > 3 * 40 * 24 + 19 * 40
+    for key in ("run_s", "harness_cpu_s", "pixels_per_s", "cycles_per_s", "pixels_per_cpu_s"):
+        assert _positive(seq[key]), key
+    assert seq["pixels_per_s"] == pytest.approx(seq["active_pixels"] / seq["run_s"])
+    assert all(_positive(v) for v in seq["peak_rss_bytes"].values())
+    assert seq["input_stalls"] >= seq["max_frame_stalls"] >= 0
+    assert seq["compiled"] == (seq["compile_s"] > 0)
+    assert seq["config"]["cell"] and seq["config"]["subpixel"] and seq["config"]["budget"]
+
+
+def test_sequence_alone(tiny_run, tmp_path, capsys):
+    assert main(["--out", str(tmp_path), "--quick", "--tiny", "--sequence-only"]) == 0
+    figures = json.loads((tmp_path / "sequence.json").read_text())
+    assert figures["sequence"]["bit_exact"] is True and figures["plan"]["tiny"]
+    assert not (tmp_path / "bench.json").exists()
+    assert "| Input stalls |" in capsys.readouterr().out
+
+
 def test_agreement_schema(tiny_run):
     bench = json.loads((tiny_run[1] / "bench.json").read_text())
     assert [r["photo"] for r in bench["agreement"]] == list(PHOTOS)
@@ -158,6 +185,25 @@ def test_reused_board_report(tiny_run):
     assert not any(r["fits"] or r["fps_zero_blanking"] or r["fps_blanking"]
                    for r in rates.values())
     assert "lines over 320 px" in (tiny_run[1] / "bench.md").read_text()
+
+
+def test_tiny_alone_builds_no_board(tmp_path, monkeypatch):
+    # Without --quick too: a --tiny run reuses the reports there are, and builds nothing.
+    the_plan = plan(quick=False, tiny=True)
+    assert not the_plan.build_boards and the_plan.tiny and not the_plan.quick
+
+    def build_board(*args, **kwargs):
+        raise AssertionError("a --tiny run built a board")
+
+    monkeypatch.setattr("harris_fpga.bench.run.build_board", build_board)
+    (tmp_path / "testboard").mkdir()
+    (tmp_path / "testboard" / "report.json").write_text(
+        json.dumps(_board_report("testboard", 320)))
+    said = []
+    reports = _boards(the_plan, tmp_path, said.append)
+    assert [r["board"] for r in reports] == ["testboard"]
+    assert said == [f"boards: --tiny reuses 1 report(s) from {tmp_path}"]
+    assert plan(quick=False, tiny=False).build_boards
 
 
 def test_frame_rates_use_measured_cycles():
@@ -204,3 +250,45 @@ def test_bad_input(tmp_path, capsys, argv, message):
     err = capsys.readouterr().err
     assert message in err and len(err.strip().splitlines()) == 1
     assert not (tmp_path / "o").exists()
+
+
+def test_a_variant_too_large_is_refused_up_front(tmp_path):
+    # Every detector option given, so that none is fitted: 4096-pixel lines need more block RAM
+    # than the UP5K has, whatever else.
+    variant = Variant("icebreaker --max-width 4096", "icebreaker",
+                      ("--max-width", "4096", "--gaussian", "3", "--cell", "0", "--per-cell",
+                       "1", "--no-subpixel", "--no-budget-unit"))
+    row = build_variant(variant, tmp_path / "v", lambda message: None)
+    assert row["refused"].startswith("the iCE40UP5K has 30 block RAMs, this configuration "
+                                     "needs ") and "report" not in row
+    assert not (tmp_path / "v").exists()
+    assert f"| refused up front: {row['refused']} |" in variants_table([row])
+
+
+def test_variant_rows():
+    report = dict(_board_report("ulx3s", 1920), clock_mhz=150.0, fmax_mhz=151.35,
+                  placements=[dict(seed=1, met=True), dict(seed=3, met=False),
+                              dict(seed=2, met=True)])
+    checked = ["LFE5U-25F: needs 53 of 56 block RAMs"]
+    table = variants_table([
+        dict(name="a", command="boards/ulx3s.py", up_front=checked, report=report),
+        dict(name="b", command="boards/ulx3s.py --variant 12F", up_front=checked),
+        dict(name="c", command="boards/ulx3s.py --variant 45F", up_front=checked,
+             report=dict(board="ulx3s", error="build failed (exit 1): ERROR: x")),
+    ]).splitlines()
+    assert table[2].startswith("| boards/ulx3s.py | LFE5U-25F: needs 53 of 56 block RAMs | "
+                               "150.0 | 151.35 | +0.9 % | 2 of 3 (1, 2) | 4,000 / 5,280 |")
+    assert "| not built |" in table[3] and "| build failed (exit 1): ERROR: x |" in table[4]
+
+
+def test_an_unwritable_model_cache_is_bad_input(tmp_path, capsys, monkeypatch):
+    (tmp_path / "cache").write_text("a file\n")
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
+    # The first model the run asks the default cache for, as --quick does.
+    assert _exit_code(["--out", str(tmp_path / "o"), "--quick", "--tiny"]) == 2
+    # After the progress lines (the benchmark logs each step it starts), one line.
+    lines = capsys.readouterr().err.splitlines()
+    assert lines[-1].startswith("python -m harris_fpga.bench: error: cannot write the "
+                                "Verilator model cache at "), lines
+    assert all(line.startswith("[bench ") for line in lines[:-1])
+    assert not (tmp_path / "o" / "bench.json").exists()

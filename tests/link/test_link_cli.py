@@ -1,4 +1,5 @@
 import json
+import os
 import signal
 import socket
 import struct
@@ -20,7 +21,8 @@ from harris_fpga.outputs import read_corners_csv
 from harris_fpga.serial.serializer import board_fields
 from harris_fpga.wire import (CORNER, END, FLAG_ALL_MAXIMA, HEADER, START, TAG_CORNER, TAG_END,
                               TAG_START)
-from tests.interrupts import start_to_interrupt
+from tests.interrupts import run_signalled_once_written, start_to_interrupt
+from tests.mounts import tmpfs
 
 
 @pytest.fixture
@@ -37,8 +39,10 @@ class SoftwareBoard:
     next); pyserial reaches it through a ``socket://`` URL.
     """
 
-    def __init__(self, config):
+    def __init__(self, config, announce=None):
         self.config = config
+        # Start-record fields sent in place of the board's own, as a faulty board would.
+        self.announce = announce or {}
         self.server = socket.create_server(("127.0.0.1", 0))
         self.url = f"socket://127.0.0.1:{self.server.getsockname()[1]}"
         self.frames = 0
@@ -52,7 +56,8 @@ class SoftwareBoard:
         self.seen.append((gray, cfg.at(threshold=threshold, budget=budget,
                                        all_maxima=bool(flags & FLAG_ALL_MAXIMA))))
         frame = harris_sequence(self.seen)[-1]
-        body = START.struct.pack(TAG_START, width, height, *board_fields(cfg).values())
+        body = START.struct.pack(TAG_START, width, height,
+                                 *(board_fields(cfg) | self.announce).values())
         for record in frame["corners"].tolist():
             body += CORNER.struct.pack(TAG_CORNER, *record)
         body += END.struct.pack(TAG_END, len(frame["corners"]), frame["threshold"], 0,
@@ -141,12 +146,35 @@ def test_serial_refuses_an_image_wider_than_the_board(crop, tmp_path, capsys):
     assert not (tmp_path / "out").exists()
 
 
+@pytest.mark.parametrize("announce, says", [
+    (dict(gaussian=7), "the board announced gaussian 7, which no build has"),
+    (dict(k_shift=40), "the board announced k = 13/2^40, which no build has"),
+    (dict(per_cell=0), "the board announced per_cell 0, which no build has"),
+    (dict(max_width=1), "the board announced max_width 1, which no build has"),
+])
+def test_a_board_announcing_what_no_build_has_is_its_fault(announce, says, crop, tmp_path,
+                                                           capsys):
+    # Exit status 1, as the hardware's fault, not 2 as if the user had typed a bad option.
+    _, path = crop
+    board = SoftwareBoard(HarrisConfig(max_width=64, gaussian=3), announce=announce)
+    code, io = _run(["--port", board.url, path, "--out", tmp_path / "out"], capsys)
+    assert (code, io.err) == (1, f"python -m harris_fpga.link: error: {says}\n")
+    assert not (tmp_path / "out").exists()
+
+
 @pytest.mark.parametrize("make_args, message", [
     (lambda p, t: ["--sim", t / "missing.png"], "no such file"),
     (lambda p, t: ["--sim", t / "empty.png"], "the file is empty"),
     (lambda p, t: ["--sim", p, "--max-width", "8"], "the image is 22 pixels wide; the design"),
     (lambda p, t: ["--sim", p, "--threshold", "-1"], "--threshold must be in 0..2147483647"),
-    (lambda p, t: ["--sim", p, "--frames", "0"], "--frames must be at least 1"),
+    (lambda p, t: ["--sim", p, "--frames", "0"], "--frames must be in 1..1000, not 0"),
+    (lambda p, t: ["--sim", p, "--frames", "1001"], "--frames must be in 1..1000"),
+    (lambda p, t: ["--sim", p, "--frames", "9223372036854775807"], "--frames must be in"),
+    (lambda p, t: ["--sim", p, "--frames", "99999999999999999999"], "--frames must be in"),
+    (lambda p, t: ["--sim", p, "--baud", "0"], "--baud must be in 300..12000000, not 0"),
+    (lambda p, t: ["--sim", p, "--baud", "99999999999999999999"], "--baud must be in"),
+    (lambda p, t: ["--sim", p, "--max-width", "99999999999999999999"], "--max-width must be"),
+    (lambda p, t: ["--sim", p, "--threshold", "99999999999999999999"], "--threshold must be"),
     (lambda p, t: ["--sim", p, "--budget", "70000"], "--budget must be in 0..65535"),
     (lambda p, t: ["--sim", p, "--cell", "1"], "--cell must be 0 or in 2..4096"),
     (lambda p, t: ["--sim", p, "--per-cell", "17"], "--per-cell must be in 1..16"),
@@ -207,13 +235,15 @@ def test_module_entry_point(tmp_path):
     assert "--port" in result.stdout and "--sim" in result.stdout
 
 
-def _interrupted(proc, out, tmp_path):
-    """Checks that ``proc``, sent a SIGINT, ended in the one line and left nothing behind."""
-    proc.send_signal(signal.SIGINT)
+def _interrupted(proc, out, tmp_path, signum=signal.SIGINT):
+    """Checks that ``proc``, sent ``signum``, ended in the one line and left nothing behind."""
+    word, status = {signal.SIGINT: ("interrupted", 130), signal.SIGTERM: ("terminated", 143)}[
+        signum]
+    proc.send_signal(signum)
     _out, err = proc.communicate(timeout=120)
-    assert proc.returncode == 130, err
-    assert err.splitlines()[-1] == "python -m harris_fpga.link: interrupted; nothing written"
-    assert "Traceback" not in err and err.count("interrupted") == 1
+    assert proc.returncode == status, err
+    assert err.splitlines()[-1] == f"python -m harris_fpga.link: {word}; nothing written"
+    assert "Traceback" not in err and err.count(word) == 1
     assert not out.exists()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["crop.png"]
 
@@ -230,11 +260,19 @@ def test_ctrl_c_during_start_up_is_one_line(crop, tmp_path, delay):
     _interrupted(proc, tmp_path / "out", tmp_path)
 
 
-def test_ctrl_c_mid_simulation_is_one_line(crop, tmp_path):
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_stopped_mid_simulation_is_one_line(crop, tmp_path, signum):
     _, path = crop
     proc = _start(path, tmp_path / "out")
     assert any(line.startswith("simulating the board bit by bit") for line in proc.stderr)
-    _interrupted(proc, tmp_path / "out", tmp_path)
+    _interrupted(proc, tmp_path / "out", tmp_path, signum)
+
+
+def test_sigterm_during_start_up_is_one_line(crop, tmp_path):
+    _, path = crop
+    proc = _start(path, tmp_path / "out")
+    time.sleep(0.5)
+    _interrupted(proc, tmp_path / "out", tmp_path, signal.SIGTERM)
 
 
 def test_defaults_are_the_front_end_of_the_main_command():
@@ -243,3 +281,74 @@ def test_defaults_are_the_front_end_of_the_main_command():
     args = _arguments().parse_args(["--sim", "image.png", "--out", "out"])
     assert (args.budget, args.cell, args.per_cell) == (
         FRONT_END.budget, FRONT_END.cell, FRONT_END.per_cell)
+
+
+LINK_FILES = ["corners.csv", "overlay.png", "report.json"]
+
+
+def _board():
+    """A software board's port: the golden model answers at once, with no simulation."""
+    return SoftwareBoard(HarrisConfig(max_width=64, gaussian=5, cell=16, per_cell=3,
+                                      subpixel=True, budget_unit=True)).url
+
+
+def _check_link_outputs(out, gray):
+    """The files of a one-frame run on ``gray``, against the golden model."""
+    assert sorted(os.listdir(out)) == LINK_FILES
+    report = json.loads((out / "report.json").read_text())
+    assert report["bit_exact"] is True and sorted(report["files"]) == LINK_FILES
+    expected = harris_sequence([(gray, HarrisConfig(**report["config"]))])[0]["corners"]
+    assert len(expected) > 0
+    np.testing.assert_array_equal(read_corners_csv((out / "corners.csv").read_text()), expected)
+
+
+def test_out_on_a_mount_point(crop, tmp_path, capsys):
+    gray, path = crop
+    with tmpfs(tmp_path / "mnt") as mnt:
+        for name in ("corners.csv", "stages.npz", "report.json"):   # a simulation run's
+            (mnt / name).write_text("earlier\n")
+        code, io = _run(["--port", _board(), path, "--out", mnt], capsys)
+        assert code == 0, io.err
+        _check_link_outputs(mnt, gray)                # stages.npz, not written again, is gone
+        assert os.path.ismount(mnt)
+        assert sorted(os.listdir(tmp_path)) == ["crop.png", "mnt"]
+
+
+def test_out_through_a_symbolic_link(crop, tmp_path, capsys):
+    gray, path = crop
+    (tmp_path / "real").mkdir()
+    (tmp_path / "real" / "corners.csv").write_text("previous run\n")
+    (tmp_path / "link").symlink_to("real")
+    code, io = _run(["--port", _board(), path, "--out", tmp_path / "link"], capsys)
+    assert code == 0, io.err
+    assert os.readlink(tmp_path / "link") == "real"
+    _check_link_outputs(tmp_path / "real", gray)
+    assert sorted(os.listdir(tmp_path)) == ["crop.png", "link", "real"]
+
+
+def test_a_full_disk_keeps_the_earlier_outputs(crop, tmp_path, capsys):
+    _, path = crop
+    # Three pages of 4 KiB: the earlier file's, and two of the three files to come.
+    with tmpfs(tmp_path / "disk", "12k") as disk:
+        out = disk / "out"
+        out.mkdir()
+        (out / "corners.csv").write_text("previous run\n")
+        code, io = _run(["--port", _board(), path, "--out", out], capsys)
+        assert code == 2
+        assert io.err.splitlines() == [
+            f"python -m harris_fpga.link: error: --out {out}: cannot write the outputs: No "
+            f"space left on device; the earlier outputs are kept"]
+        assert (out / "corners.csv").read_text() == "previous run\n"
+        assert os.listdir(out) == ["corners.csv"] and os.listdir(disk) == ["out"]
+
+
+def test_ctrl_c_once_the_outputs_are_written_says_so(crop, tmp_path):
+    gray, path = crop
+    out = tmp_path / "out"
+    done = run_signalled_once_written("SIGINT", "harris_fpga.link", "--port", _board(), path,
+                                      "--out", out)
+    assert done.returncode == 130, done.stderr
+    assert done.stderr.splitlines()[-1] == (
+        f"python -m harris_fpga.link: interrupted; the outputs were already written to {out}")
+    assert "Traceback" not in done.stderr
+    _check_link_outputs(out, gray)
