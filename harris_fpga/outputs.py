@@ -39,8 +39,9 @@ from .model import refined_positions
 from .reference import TOLERANCE
 
 __all__ = ["OUTPUT_FILES", "CSV_HEADER", "LAST_FILE", "OutputDir", "OutputError",
-           "config_dict", "make_report", "overlay_image", "corners_csv", "read_corners_csv",
-           "write_outputs", "temporary_sibling", "written_so_far"]
+           "config_dict", "make_report", "agreement_dict", "overlay_image", "corners_csv",
+           "corner_rows", "read_corners_csv", "write_outputs", "temporary_sibling",
+           "written_so_far"]
 
 #: Columns of ``corners.csv``.
 CSV_HEADER = ("x", "y", "pixel_x", "pixel_y", "score")
@@ -68,7 +69,8 @@ def config_dict(config):
     return d
 
 
-def make_report(*, result, config, bit_exact, reference, wall_s, timings=None, files=None):
+def make_report(*, result, config, bit_exact, reference, wall_s, timings=None, files=None,
+                same_rule=None):
     """The contents of ``report.json``.
 
     Parameters
@@ -89,6 +91,10 @@ def make_report(*, result, config, bit_exact, reference, wall_s, timings=None, f
     files : tuple[str, ...], optional
         The names the run leaves in its directory (:attr:`OutputDir.files`), by which a later
         run knows them for a command's own.
+    same_rule : dict, optional
+        Every corner against scikit-image's chosen by the hardware's rule, as ``reference``
+        (:func:`harris_fpga.reference.same_rule_reference`), written as
+        ``reference_same_rule``.
 
     Returns
     -------
@@ -105,16 +111,24 @@ def make_report(*, result, config, bit_exact, reference, wall_s, timings=None, f
         cycles_per_pixel=float(result.cycles_per_pixel),
         corners=int(len(result.corners)),
         bit_exact=bool(bit_exact),
-        reference=dict({key: round(float(reference[key]), _AGREEMENT_DIGITS)
-                        for key in ("precision", "recall", "f1")},
-                       n=int(reference["n"]), ours=int(reference["ours"]),
-                       tolerance_px=TOLERANCE),
+        reference=agreement_dict(reference),
+        **({} if same_rule is None else {"reference_same_rule": agreement_dict(same_rule)}),
         threshold=result.threshold,
         wall_s=float(wall_s),
         **({} if timings is None else
            {"timings": {key: round(float(value), 3) for key, value in timings.items()}}),
         **({} if files is None else {"files": list(files)}),
     )
+
+
+def agreement_dict(figures):
+    """An agreement (:func:`harris_fpga.reference.agreement`) as ``report.json`` holds it:
+    the three figures rounded to :data:`_AGREEMENT_DIGITS` digits, the counts and the
+    tolerance.
+    """
+    return dict({key: round(float(figures[key]), _AGREEMENT_DIGITS)
+                 for key in ("precision", "recall", "f1")},
+                n=int(figures["n"]), ours=int(figures["ours"]), tolerance_px=TOLERANCE)
 
 
 def _records(corners):
@@ -169,11 +183,18 @@ def corners_csv(corners):
     """The bytes of ``corners.csv``: header ``x,y,pixel_x,pixel_y,score``, one corner a line;
     ``x``, ``y`` are the refined position in decimal (exact: offsets are in 1/32 px).
     """
+    return (",".join(CSV_HEADER) + "\n").encode() + corner_rows(corners)
+
+
+def corner_rows(corners, frame=None):
+    """The lines of :func:`corners_csv` without its header; with ``frame``, each line starts
+    with that frame number, as in a sequence's ``corners.csv``.
+    """
     records = _records(corners)
     table = np.column_stack([refined_positions(records), records[:, :3]])
     # One %-format over all the rows: four times faster than the csv module.
-    return (",".join(CSV_HEADER) + "\n" + "%.5f,%.5f,%d,%d,%d\n" * len(table)
-            % tuple(table.ravel().tolist())).encode()
+    line = "%.5f,%.5f,%d,%d,%d\n" if frame is None else f"{int(frame)},%.5f,%.5f,%d,%d,%d\n"
+    return (line * len(table) % tuple(table.ravel().tolist())).encode()
 
 
 def read_corners_csv(text):
