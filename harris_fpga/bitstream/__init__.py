@@ -134,8 +134,10 @@ def build_board(platform: Platform, top: Elaboratable, *, board: str, out_dir: s
     os.makedirs(build_dir, exist_ok=True)
     start = time.perf_counter()
     # Timing failure is a result to report, not an error: nextpnr is told to finish anyway.
+    # The netlist carries no source locations, so that editing a comment or moving code
+    # leaves the netlist, and so placement and timing, as they were.
     log(f"{board}: elaborating the design")
-    plan = platform.prepare(top, NAME, synth_opts=" ".join(synth_opts),
+    plan = platform.prepare(top, NAME, emit_src=False, synth_opts=" ".join(synth_opts),
                             yosys_opts=" ".join(YOSYS_QUIET),
                             nextpnr_opts=" ".join([f"--report {NAME}.report.json",
                                                    "--timing-allow-fail", *pnr_opts]))
