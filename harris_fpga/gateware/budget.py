@@ -126,6 +126,7 @@ class CornerBudget(wiring.Component):
     def __init__(self, *, fabric=Fabric()):
         check_fabric(fabric)
         self._fabric = fabric
+        self._hist = fabric.line_memory(fx.HIST_COUNT, fx.HIST_BINS)
         super().__init__({
             "i": In(stream.Signature(Corner)),
             "o": Out(stream.Signature(Corner)),
@@ -139,12 +140,21 @@ class CornerBudget(wiring.Component):
         """The fabric it is built for."""
         return self._fabric
 
+    @property
+    def answer_latency(self):
+        """Clock cycles from a request's transfer to its answer's, with ``next`` ready, once
+        the frame before has closed: the scan of every bin (the memory's latency and two
+        registers behind its reads) and the rule's six clocks, then the answer's. The first
+        request after reset is answered the clock after it is taken.
+        """
+        return fx.HIST_BINS + self._hist.latency + 9
+
     def elaborate(self, platform):
         # Counting runs at a corner per clock: a pipeline finds each score's bin and reads the
         # bin; the count comes out of the memory `lat` clocks later, is registered with the
         # increments the read missed forwarded, and is written back + 1 the clock after.
         m = Module()
-        m.submodules.hist = hist = self._fabric.line_memory(fx.HIST_COUNT, fx.HIST_BINS)
+        m.submodules.hist = hist = self._hist
         lat = hist.latency
         top = (1 << fx.HIST_COUNT.width) - 1
 

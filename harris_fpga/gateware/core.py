@@ -16,17 +16,13 @@ from .nms import NonMaxSuppression
 from .pmu import PixelManagementUnit
 from .selection import GridSelection
 from .square import Square
-from .stream import REGISTER, SkidBuffer, StreamFork, framed
+from .stream import SkidBuffer, StreamFork, framed
 from .stream_buffer import StreamBuffer, column_layout
 from .subpixel import SubPixel
 from .threshold import THRESHOLD, ThresholdingUnit
 from .xy_gradient import XYGradient
 
 __all__ = ["HarrisDetector"]
-
-#: The cycle in which the frame gate latches a frame's run-time parameters, its first pixel
-#: waiting behind the input's skid buffer.
-FRAME_GATE = REGISTER
 
 
 class HarrisDetector(wiring.Component):
@@ -53,8 +49,9 @@ class HarrisDetector(wiring.Component):
         Frames in raster order, lines of 1 to ``max_width`` pixels, any number of lines.
     threshold, budget, all_maxima : In(unsigned(31)), In(unsigned(16)), In(1)
         The run-time parameters (:class:`~harris_fpga.config.HarrisConfig`), sampled once
-        per frame, when its first pixel is offered and the frame before has left; hold them
-        from the frame's first pixel until the next frame's. ``budget`` exists only with
+        per frame, as its first pixel is taken past the input's register, which is as soon
+        as the frame before has left; hold them from the frame's first pixel until the next
+        frame's. ``budget`` exists only with
         ``budget_unit``, ``all_maxima`` only with the grid selection (``cell``).
     corners : Out(stream.Signature(Corner))
         The frame's corners (in raster order, or as the grid selection emits them), then its
@@ -121,10 +118,11 @@ class HarrisDetector(wiring.Component):
     def latency(self):
         """From a pixel's transfer in to its taps on ``pixels``, the sum of the stages'; a
         frame's closing corner record comes one cycle after its last pixel's taps (without the
-        grid selection, which emits a band after its last line). With the budget unit a
-        frame's first pixel also waits for its threshold.
+        grid selection, which emits a band after its last line). With the budget unit, a
+        frame whose first pixel reaches the thresholding unit before the budget has picked
+        its threshold waits there for it (:attr:`threshold_wait`).
         """
-        total = SkidBuffer.LATENCY + FRAME_GATE
+        total = SkidBuffer.LATENCY
         for unit in self._pipeline().values():
             total += unit.latency
         return total
@@ -155,8 +153,8 @@ class HarrisDetector(wiring.Component):
                              fabric=self._fabric)
 
     def _pipeline(self):
-        """The stages from the stream buffer to the register after the thresholding unit, in
-        order, by submodule name.
+        """The stages from the stream buffer to the thresholding unit, in order, by submodule
+        name.
         """
         cfg = self._config
         taps = self._taps
@@ -190,20 +188,32 @@ class HarrisDetector(wiring.Component):
             units["subpixel_skid"] = SkidBuffer(framed(last.output_layout))
         units["nms"] = last = NonMaxSuppression(last.output_layout, max_width=cfg.max_width,
                                                 gated=False, fabric=fabric)
-        units["threshold"] = thr = ThresholdingUnit(last.output_layout)
         # The pipeline's ready, which every stage's registers are enabled by, is one
-        # flip-flop: the ready of a skid buffer after the thresholding unit. A ready worked
+        # flip-flop: the ready of a skid buffer before the thresholding unit. A ready worked
         # out from the outputs' would reach thousands of flip-flops through logic and then a
-        # global buffer, the longest path of the design.
-        units["tail"] = SkidBuffer(framed(thr.output_layout))
+        # global buffer, the longest path of the design. The thresholding unit comes after it,
+        # so that the frame gate may hold a frame's first pixel there (see elaborate) without
+        # a gate on that ready.
+        units["tail"] = SkidBuffer(framed(last.output_layout))
+        units["threshold"] = ThresholdingUnit(last.output_layout)
         return units
 
     def elaborate(self, platform):
         # One frame is in flight at a time: a frame's first pixel waits until the frame
-        # before has left the core (its closing record, or with the budget, its threshold
-        # answered). This lets every stage learn the width of its own frame from the
-        # end-of-line markers, and lets one register hold each run-time parameter; the gap it
-        # costs is the pipeline latency, a few lines, shorter than any vertical blanking.
+        # before has left the core, its closing record taken at the output. This lets every
+        # stage learn the width of its own frame from the end-of-line markers, and lets one
+        # register hold each run-time parameter; the gap it costs is the pipeline's drain, a
+        # few lines, shorter than a camera's vertical blanking. The first pixel is taken on
+        # the clock the frame before has left, and the parameters with it: a camera that
+        # leaves that much blanking is never stalled.
+        #
+        # With the budget unit, the frame's threshold is the budget's answer to a request
+        # sent with the first pixel, which the budget takes at once (the frame before has
+        # closed) and answers after a scan of its bins (CornerBudget.answer_latency). The
+        # pixels go on meanwhile: the threshold is needed only at the thresholding unit, where
+        # a frame's first pixel arrives after the pipeline's latency, lines of the frame, and
+        # is held until the answer has come, so that a frame too narrow to cover the scan is
+        # still bit-exact (it then stalls its source for the difference).
         m = Module()
         cfg = self._config
         taps = self._taps
@@ -211,9 +221,10 @@ class HarrisDetector(wiring.Component):
         for name, unit in units.items():
             m.submodules[name] = unit
         chain = list(units.values())
+        sb, tail, thr = units["stream_buffer"], units["tail"], units["threshold"]
         for before, after in zip(chain, chain[1:]):
-            wiring.connect(m, before.o, after.i)
-        sb, thr, tail = units["stream_buffer"], units["threshold"], units["tail"]
+            if after is not thr:
+                wiring.connect(m, before.o, after.i)
         if cfg.cell is not None:
             m.submodules.selection = cs = self._selection(thr.output_layout)
         else:
@@ -238,64 +249,67 @@ class HarrisDetector(wiring.Component):
         wiring.connect(m, wiring.flipped(self.i), skid.i)
         pixel = skid.o
 
-        # Frame gate and the run-time parameters of the frame in flight.
+        # Frame gate and the run-time parameters of the frame in flight. `admitting` is a
+        # flip-flop, so that the input's ready is the pipeline's and one gate.
+        admitting = Signal(init=1)               # the frame before has left, this one is not in
         in_frame = Signal()                      # the frame's first pixel has been taken
-        ready = Signal()                         # parameters latched, the frame may enter
-        draining = Signal()                      # the last pixel is in, the frame not out
         threshold = Signal(THRESHOLD)
         all_maxima = Signal()
         m.d.comb += [
             sb.i.payload.value.eq(pixel.payload.data),
             sb.i.payload.eol.eq(pixel.payload.eol),
             sb.i.payload.eof.eq(pixel.payload.eof),
-            sb.i.valid.eq(pixel.valid & ready),
-            pixel.ready.eq(sb.i.ready & ready),
+            sb.i.valid.eq(pixel.valid & admitting),
+            pixel.ready.eq(sb.i.ready & admitting),
             thr.threshold.eq(threshold),
             cs.threshold.eq(threshold),
         ]
         if cfg.cell is not None:
             m.d.comb += cs.all_maxima.eq(all_maxima)
-        offered = pixel.valid & ~in_frame & ~ready & ~draining
+        taken = pixel.valid & pixel.ready
+        with m.If(taken):
+            m.d.sync += in_frame.eq(~pixel.payload.eof)
+            with m.If(pixel.payload.eof):
+                m.d.sync += admitting.eq(0)
+        with m.If(self.corners.valid & self.corners.ready & self.corners.payload.eof):
+            m.d.sync += admitting.eq(1)
+        first = taken & ~in_frame
+        with m.If(first):
+            if cfg.cell is not None:
+                m.d.sync += all_maxima.eq(self.all_maxima)
+            if not cfg.budget_unit:
+                m.d.sync += threshold.eq(self.threshold)
         if cfg.budget_unit:
-            # The budget answers once the frame before has passed it; the request carries
-            # the ports, latched so that they hold until it is taken. The request goes as
-            # the frame's first pixel is offered, while the frame before may still be in the
-            # pipeline: what the stages read on every pixel (the threshold, all_maxima)
-            # changes at the answer, once that frame has left them.
-            asked = Signal()
-            m.d.comb += budget.next.ready.eq(1)
-            with m.If(offered & ~asked & ~budget.request.valid):
+            # The request carries the ports, latched so that they hold until it is taken.
+            # `pending` holds the thresholding unit's input from the request to the answer:
+            # the frame before has left, so whatever reaches it then is of this frame.
+            pending = Signal()
+            m.d.comb += [
+                budget.next.ready.eq(1),
+                thr.i.payload.eq(tail.o.payload),
+                thr.i.valid.eq(tail.o.valid & ~pending),
+                tail.o.ready.eq(thr.i.ready & ~pending),
+            ]
+            with m.If(first):
                 m.d.sync += [
                     budget.request.valid.eq(1),
                     budget.request.payload.target.eq(self.budget),
                     budget.request.payload.threshold.eq(self.threshold),
+                    pending.eq(1),
                 ]
             with m.If(budget.request.valid & budget.request.ready):
-                m.d.sync += [budget.request.valid.eq(0), asked.eq(1)]
+                m.d.sync += budget.request.valid.eq(0)
             with m.If(budget.next.valid):
-                m.d.sync += [threshold.eq(budget.next.payload), ready.eq(1), asked.eq(0)]
-                if cfg.cell is not None:
-                    m.d.sync += all_maxima.eq(self.all_maxima)
+                m.d.sync += [threshold.eq(budget.next.payload), pending.eq(0)]
         else:
-            with m.If(offered):
-                m.d.sync += [threshold.eq(self.threshold), ready.eq(1)]
-                if cfg.cell is not None:
-                    m.d.sync += all_maxima.eq(self.all_maxima)
-            with m.If(self.corners.valid & self.corners.ready & self.corners.payload.eof):
-                m.d.sync += draining.eq(0)
-        with m.If(pixel.valid & pixel.ready):
-            m.d.sync += in_frame.eq(~pixel.payload.eof)
-            with m.If(pixel.payload.eof):
-                m.d.sync += ready.eq(0)
-                if not cfg.budget_unit:
-                    m.d.sync += draining.eq(1)
+            wiring.connect(m, tail.o, thr.i)
 
         if not taps:
-            wiring.connect(m, tail.o, cs.i)
+            wiring.connect(m, thr.o, cs.i)
             return m
 
         m.submodules.fork = fork = StreamFork(framed(thr.output_layout), count=2)
-        wiring.connect(m, tail.o, fork.i)
+        wiring.connect(m, thr.o, fork.i)
         wiring.connect(m, fork.o[0], cs.i)
         tapped = fork.o[1]
         v = tapped.payload.value

@@ -2,6 +2,7 @@ from functools import partial
 
 import numpy as np
 import pytest
+from amaranth.sim import Simulator
 
 from harris_fpga import fixedpoint as fx, model
 from harris_fpga.gateware.budget import CornerBudget
@@ -76,3 +77,40 @@ def test_back_to_back_corners_of_one_bin_are_all_counted(stall, latency):
     answers, _ = run(frames, stall=stall, seed=4, latency=latency)
     assert answers == expected(frames)
     assert answers[1] == score - 1 and answers[2] < score - 1
+
+
+@pytest.mark.parametrize("latency", [1, 2])
+def test_an_answer_takes_the_stated_clocks(latency):
+    # The detector's frame gate counts on it: a frame's first pixel reaches the thresholding
+    # unit after the pipeline's latency, and waits there for whatever the scan takes longer.
+    # The scan reads every bin from the top, HIST_BINS - 1 reads after the first, and then
+    # the rule; the first request after reset has no bins to read.
+    dut = CornerBudget(fabric=Fabric(line_memory=partial(LineMemory, latency=latency)))
+    clocks = []
+
+    async def ask(ctx, target):
+        ctx.set(dut.request.payload, {"target": target, "threshold": 5})
+        ctx.set(dut.request.valid, 1)
+        await ctx.tick().until(dut.request.ready)
+        ctx.set(dut.request.valid, 0)
+        count = 1
+        while not ctx.get(dut.next.valid):
+            await ctx.tick()
+            count += 1
+        clocks.append(count)
+        await ctx.tick()
+
+    async def tb(ctx):
+        ctx.set(dut.next.ready, 1)
+        ctx.set(dut.o.ready, 1)
+        await ask(ctx, 2)
+        records = [{"x": k, "y": 1, "score": 1000 * k, "corner": 1, "eof": 0}
+                   for k in range(1, 4)]
+        await stream_put(ctx, dut.i, records + [{"x": 9, "y": 9, "eof": 1}])
+        await ask(ctx, 2)
+
+    sim = Simulator(dut)
+    sim.add_clock(1e-8)
+    sim.add_testbench(tb)
+    sim.run()
+    assert clocks == [1, dut.answer_latency] == [1, fx.HIST_BINS + latency + 9]

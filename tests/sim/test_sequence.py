@@ -11,6 +11,11 @@ import pytest
 
 from harris_fpga import HarrisConfig
 from harris_fpga.boards.fabrics import ECP5
+from harris_fpga.gateware.budget import CornerBudget
+from harris_fpga.gateware.core import HarrisDetector
+from harris_fpga.gateware.corner_stream import CornerStream
+from harris_fpga.gateware.stream import SkidBuffer
+from harris_fpga.gateware.threshold import ThresholdingUnit
 from harris_fpga.model import harris_sequence, primed_threshold
 from harris_fpga.sim import simulate, simulate_sequence
 from harris_fpga.video_modes import MODES, VideoMode
@@ -149,10 +154,6 @@ def test_a_frame_without_vertical_blanking_stalls_the_camera(config):
         assert tight.first_stall_cycle >= tight.start_cycle
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "the core stalls a camera at each frame's start: the frame gate takes the run-time "
-    "parameters a clock after the first pixel is offered (one stall), and the budget unit "
-    "scans its whole histogram only when the next frame asks (about 240 more)"))
 @pytest.mark.parametrize("config", [PLAIN, FRONT.at(budget=8)], ids=["plain", "front_end"])
 def test_a_camera_with_ample_blanking_is_never_stalled(config):
     frames = [(g, config) for g, _ in _moving(3, 20, 32)]
@@ -161,6 +162,58 @@ def test_a_camera_with_ample_blanking_is_never_stalled(config):
     _assert_sequence_matches(results, frames)
     assert [r.input_stalls for r in results] == [0, 0, 0]
     assert all(r.first_stall_cycle is None for r in results)
+
+
+def _drain(config, width):
+    """Clocks from a frame's last pixel taken to its closing record taken, at most: its
+    latency and the corner stream's register, or with the grid selection the corner latency
+    and the closing record after the last band's corners.
+    """
+    detector = HarrisDetector(config)
+    if config.cell is None:
+        return (detector.latency + CornerStream.LATENCY).at(width)
+    return detector.corner_latency.at(width) + 1
+
+
+def _scan_covered(config, width):
+    """Whether a frame's threshold is there before its first pixel reaches the thresholding
+    unit: the budget takes the request a clock after the pixel is taken past the input's
+    register, answers `answer_latency` clocks later, and the threshold is in its register a
+    clock after that, while the pixel has the latency but for those two registers to go.
+    """
+    if not config.budget_unit:
+        return True
+    arrives = (HarrisDetector(config).latency.at(width) - SkidBuffer.LATENCY.at(width)
+               - ThresholdingUnit.LATENCY.at(width))
+    return arrives >= 1 + CornerBudget().answer_latency + 1
+
+
+@pytest.mark.parametrize("config", [PLAIN, FRONT.at(budget=8)], ids=["plain", "front_end"])
+def test_vertical_blanking_down_to_the_drain_never_stalls_the_camera(config):
+    # A frame's first pixel is taken past the input's register the clock after the frame
+    # before's closing record has left: from a frame's last pixel offered to the next one's
+    # first there are v_blank lines, the line's horizontal blanking and a clock, which must
+    # cover the drain. The budget's scan runs while the first pixel goes down the pipeline,
+    # and adds nothing here.
+    width, h_blank = 32, 8
+    assert _scan_covered(config, width)
+    drain = _drain(config, width)
+    least = -(-(drain - h_blank - 1) // (width + h_blank))
+    frames = [(g, config) for g, _ in _moving(3, 20, width)]
+    for v_blank in (least - 1, least, least + 1):
+        results = list(simulate_sequence(frames, config, backend="verilator",
+                                         mode=_mode(h_blank, v_blank, width=width),
+                                         taps=lambda index: False))
+        _assert_sequence_matches(results, frames)
+        stalls = [r.input_stalls for r in results]
+        if v_blank >= least:
+            assert stalls == [0, 0, 0], v_blank
+        elif config.cell is None:
+            # Without the grid the drain is exact: each later frame waits out the difference.
+            gap = v_blank * (width + h_blank) + h_blank + 1
+            assert stalls == [0] + [drain - gap] * 2
+        else:
+            assert stalls[0] == 0
 
 
 def test_frames_are_read_lazily_and_not_held():
