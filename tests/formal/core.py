@@ -2,7 +2,7 @@
 
 from amaranth.hdl import Array, Assert, Signal
 
-from harris_fpga.gateware.core import FRAME_GATE, HarrisDetector
+from harris_fpga.gateware.core import HarrisDetector
 from harris_fpga.gateware.corner_stream import CornerStream
 from tests.streams import StreamRules
 
@@ -95,8 +95,8 @@ class CoreLatency(_Core):
         m.d.comb += src.hold_start.eq(waiting)
         # A corner at the frame's last pixel takes the closing record's cycle, which follows.
         corner_last = Signal()
-        # The frame gate holds a frame's first pixel a cycle, which the input's skid buffer
-        # takes back with one refused cycle: the frame's pixels then follow one a clock.
+        # The frame gate takes a frame's first pixel as soon as it reaches it: the frame's
+        # pixels follow one a clock.
         first_in = Signal.like(cycle)
         with m.If(src.taken & src.first):
             m.d.sync += first_in.eq(cycle)
@@ -116,17 +116,19 @@ class CoreLatency(_Core):
 class CoreDrain(_Core):
     """Input always valid, corners always taken, frames back to back: after a frame's last
     pixel the input waits while the frame drains, and never longer than the detector's stated
-    latency.
+    latency and the corner stream's register.
     """
 
     def build(self, m):
         src = self.source(m, live=True)
         dut = self.dut
         m.d.comb += dut.corners.ready.eq(1)
-        # The closing record (a cycle later after a corner at the last pixel), then the cycle
-        # in which the frame gate latches the next frame's parameters.
-        bound = max((dut.latency + CornerStream.LATENCY + FRAME_GATE).at(w)
-                    for w, _ in self.sizes) + 1
+        # A frame's last pixel in at cycle t, its closing record taken at t + latency + 1 (a
+        # cycle later after a corner at the last pixel); the input's skid buffer takes the
+        # next two pixels at t + 1 and t + 2, the frame gate opens the cycle after the
+        # record and the skid buffer's ready rises a cycle later: refused from t + 3 to
+        # t + latency + 2 (+ 1).
+        bound = max((dut.latency + CornerStream.LATENCY).at(w) for w, _ in self.sizes)
         refused = Signal(range(bound + 2))
         with m.If(dut.i.valid & ~dut.i.ready):
             with m.If(refused != bound + 1):
