@@ -51,7 +51,8 @@ class HarrisDetector(wiring.Component):
         The run-time parameters (:class:`~harris_fpga.config.HarrisConfig`), sampled once
         per frame, as its first pixel is taken past the input's register, which is as soon
         as the frame before has left; hold them from the frame's first pixel until the next
-        frame's. ``budget`` exists only with
+        frame's (which for a frame of one or two pixels, all in the input's register while
+        the frame before drains, is until that frame's first is taken). ``budget`` exists only with
         ``budget_unit``, ``all_maxima`` only with the grid selection (``cell``).
     corners : Out(stream.Signature(Corner))
         The frame's corners (in raster order, or as the grid selection emits them), then its
@@ -120,7 +121,8 @@ class HarrisDetector(wiring.Component):
         frame's closing corner record comes one cycle after its last pixel's taps (without the
         grid selection, which emits a band after its last line). With the budget unit, a
         frame whose first pixel reaches the thresholding unit before the budget has picked
-        its threshold waits there for it (:attr:`threshold_wait`).
+        its threshold (:attr:`~.budget.CornerBudget.answer_latency` and a register either
+        side after the pixel is taken past the input's) waits there for it.
         """
         total = SkidBuffer.LATENCY
         for unit in self._pipeline().values():
@@ -203,17 +205,18 @@ class HarrisDetector(wiring.Component):
         # before has left the core, its closing record taken at the output. This lets every
         # stage learn the width of its own frame from the end-of-line markers, and lets one
         # register hold each run-time parameter; the gap it costs is the pipeline's drain, a
-        # few lines, shorter than a camera's vertical blanking. The first pixel is taken on
-        # the clock the frame before has left, and the parameters with it: a camera that
-        # leaves that much blanking is never stalled.
+        # few lines, shorter than a camera's vertical blanking. The first pixel is taken the
+        # clock after the frame before's closing record, and the parameters with it: a camera
+        # that leaves that much blanking is never stalled.
         #
         # With the budget unit, the frame's threshold is the budget's answer to a request
-        # sent with the first pixel, which the budget takes at once (the frame before has
-        # closed) and answers after a scan of its bins (CornerBudget.answer_latency). The
-        # pixels go on meanwhile: the threshold is needed only at the thresholding unit, where
-        # a frame's first pixel arrives after the pipeline's latency, lines of the frame, and
-        # is held until the answer has come, so that a frame too narrow to cover the scan is
-        # still bit-exact (it then stalls its source for the difference).
+        # sent with the first pixel, which the budget takes once it has counted the frame
+        # before's last corners (a few clocks at most) and answers after a scan of its bins
+        # (CornerBudget.answer_latency). The pixels go on meanwhile: the threshold is needed
+        # only at the thresholding unit, where a frame's first pixel arrives after the
+        # pipeline's latency, lines of the frame, and is held until the answer has come, so
+        # that a frame too narrow to cover the scan is still bit-exact (it then stalls its
+        # source for the difference).
         m = Module()
         cfg = self._config
         taps = self._taps

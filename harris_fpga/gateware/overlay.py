@@ -155,8 +155,8 @@ class Overlay(wiring.Component):
     lag : int
         Clocks by which the detector may take a pixel after the overlay sees it, in every line
         but a frame's first (a queue between the video and the detector's input adds its
-        latency, and holds more in a frame's first line, after the detector's frame gate has
-        held the frame's first pixel).
+        latency, and holds more wherever the detector waits: with the budget unit, a frame
+        too narrow to cover the budget's scan waits for its threshold).
     levels : sequence of int
         The score bounds of the colours (:data:`~harris_fpga.overlay_model.LEVELS`).
 

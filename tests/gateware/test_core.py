@@ -9,6 +9,7 @@ from amaranth.sim import Simulator
 
 from harris_fpga import HarrisConfig
 from harris_fpga.boards.fabrics import ECP5
+from harris_fpga.gateware.budget import CornerBudget
 from harris_fpga.gateware.core import HarrisDetector
 from harris_fpga.gateware.fabric import Fabric
 from harris_fpga.gateware.line_memory import LineMemory
@@ -291,16 +292,29 @@ def test_front_end_two_frames_back_to_back_with_a_budget_change():
 
 @pytest.mark.parametrize("latency", [1, 2])
 def test_front_end_all_maxima_waits_for_the_frame_before_to_leave(latency):
-    # With the budget a frame asks for its threshold as its first pixel is offered, while the
-    # frame before is still lines deep in the pipeline. Had the grid selection seen the new
-    # all_maxima then, the frame before would lose the corners of its last bands, or keep a
-    # band claimed that never fills, and the detector would stop.
+    # The next frame's all_maxima is on the port while the frame before is still lines deep
+    # in the pipeline. Had the grid selection seen it then, the frame before would lose the
+    # corners of its last bands, or keep a band claimed that never fills, and the detector
+    # would stop.
     a, b = crop("astronaut", 16, 24), crop("coffee", 12, 24)
     frames = [(a, FRONT.at(budget=20)), (b, FRONT.at(budget=20, all_maxima=True)),
               (a, FRONT.at(budget=20)), (b, FRONT.at(budget=8, all_maxima=True)),
               (b, FRONT.at(budget=8))]
     assert_front_exact(frames, cycle_limit=6000,          # about 3 300 when it works
                        fabric=Fabric(line_memory=partial(LineMemory, latency=latency)))
+
+
+@pytest.mark.parametrize("stall", [0.0, 0.3])
+def test_front_end_tiny_frames_wait_for_their_thresholds(stall):
+    # Frames far narrower than the budget's scan: each first pixel reaches the thresholding
+    # unit before its frame's threshold is picked, and waits there for it.
+    rng = np.random.default_rng(3)
+    shapes = [(4, 5), (3, 3), (5, 2), (6, 6), (1, 3), (3, 1), (6, 6)]
+    frames = [(rng.integers(0, 256, shape, dtype=np.uint8), FRONT.at(budget=1 + k % 3))
+              for k, shape in enumerate(shapes)]
+    got = assert_front_exact(frames, stall=stall, seed=2)
+    assert len({t for _, t in got}) > 2
+    assert CornerBudget().answer_latency > HarrisDetector(FRONT).latency.at(6)
 
 
 def test_front_end_keeps_one_pixel_per_clock_on_the_checkerboard():

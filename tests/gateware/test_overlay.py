@@ -224,9 +224,9 @@ def test_full_bands_at_band_boundaries_and_frame_edges_in_the_shortest_line(when
 # the detector's drain after a frame.
 SMALL = VideoMode("32x24", 32, 24, 4, 4, 4, 2, 2, 8, True, True, 1_000_000)
 SMALL_CONFIG = HarrisConfig(max_width=32, cell=8, per_cell=3)
-# The queue before the detector holds a pixel a clock, and a clock more in the first line,
-# where the detector's frame gate holds the frame's first pixel for a clock.
-FEED_LAG = 2
+# The queue before the detector holds a pixel a clock; the detector, without the budget unit,
+# takes every pixel as it comes, a frame's first included.
+FEED_LAG = 1
 
 
 def test_behind_the_detector():
