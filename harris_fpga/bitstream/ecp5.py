@@ -129,17 +129,16 @@ class ECP5DistributedFIFO(Elaboratable, FIFOInterface):
     Left to itself, Yosys puts a 256-byte queue in a block RAM and merges the register that
     reads it into the block's read, whose unregistered output (5.8 ns) then feeds the logic
     behind it; the distributed RAM's read is a few LUT levels, and the register after it
-    (flip-flops) keeps them off the logic that takes each byte: read unregistered, they ran
-    into the frame parser's sync-word comparisons (8.9 ns). Whether the storage is full or
-    empty is kept in flip-flops, set from the next level, rather than the level compared when
-    the flags are needed: the write's comparison ran into the enables of the RAM's sixteen
-    blocks (8.0 ns). The storage is a memory per 16 words, one LUT RAM deep, and the read picks
-    its word by a one-hot register of the block that holds the head, an AND-OR: decoded from
-    the read address, the multiplexer across the blocks took four LUTs after the RAM
-    (7.5 ns). Each block's word at the next clock's head is read a clock ahead, into
+    (flip-flops) keeps them off the logic that takes each byte, such as the frame parser's
+    sync-word comparisons. Whether the storage is full or empty is kept in flip-flops, set
+    from the next level, rather than the level compared when the flags are needed, so that no
+    comparison runs into the enables of the RAM's sixteen blocks. The storage is a memory per
+    16 words, one LUT RAM deep, and the read picks its word by a one-hot register of the block
+    that holds the head, an AND-OR, not a multiplexer decoded from the read address four LUTs
+    deep after the RAM. Each block's word at the next clock's head is read a clock ahead, into
     flip-flops, and the AND-OR picks among those (with a word written there in that clock
-    taken from the write instead): from the read address through the RAM and the AND-OR into
-    the output register, 150 MHz ULX3S builds stopped at 6.7 to 6.8 ns, 4 logic levels.
+    taken from the write instead), so that the read address and the RAM are not in the same
+    clock as the AND-OR and the output register.
     """
 
     #: Words in a LUT RAM (``DPR16X4``).
@@ -202,10 +201,9 @@ class ECP5DistributedFIFO(Elaboratable, FIFOInterface):
             m.d.sync += [consume.eq(after), after.eq(step(after))]
             with m.If((consume % self.BLOCK == self.BLOCK - 1) | (consume == inner_depth - 1)):
                 m.d.sync += head.eq(head.rotate_left(1))
-        # The flags follow the level's step, not the next level compared: through the sum's
-        # carry chain into the comparisons, the parser's read stopped a 150 MHz build on
-        # `not_full` (7.3 ns, 5 logic levels). The comparisons with the level are of the
-        # flip-flops, beside the read's logic.
+        # The flags follow the level's step, not the next level compared, so that the
+        # parser's read does not run through the sum's carry chain into the comparisons. The
+        # comparisons with the level are of the flip-flops, beside the read's logic.
         up = do_write & ~do_read
         down = do_read & ~do_write
         m.d.sync += [

@@ -32,9 +32,9 @@ _GROUP = 8
 def _length(m, value, name, en):
     """The bit length of ``value`` (0 for 0) and the shift that leaves its top ``_M + 1``
     bits (0 if it has no more), a clock later: each group of :data:`_GROUP` bits's, then the
-    top non-zero group's. A priority encoder over the whole value in one clock is a chain of
-    multiplexers as long as it is wide (a 150 MHz ULX3S build stopped on the score's, 7.5 ns,
-    6 logic levels); the shift is a constant per bit, so no subtraction follows it.
+    top non-zero group's, since a priority encoder over the whole value in one clock is a
+    chain of multiplexers as long as the value is wide; the shift is a constant per bit, so
+    no subtraction follows it.
     """
     length = Signal(range(len(value) + 1), name=name)
     shift = Signal(range(len(value)), name=f"{name}_shift")
@@ -61,8 +61,7 @@ def hist_bin(m, value, name, *, en=1):
     """:func:`harris_fpga.fixedpoint.hist_bin` of an unsigned value, in the register it
     returns, four clocks (enabled by ``en``) after ``value``: the bit length and the shift it
     gives (a priority encoder, in two clocks), then the shift (a barrel shifter) by multiples
-    of 4 and by the rest, a clock each, as any two of them in one clock do not fit 150 MHz
-    (the whole shift in the last clock stopped a 150 MHz ULX3S build, 7.4 ns, 5 logic levels).
+    of 4 and by the rest, a clock each, as any two of them in one clock do not fit 150 MHz.
     """
     length, shift = _length(m, value, f"{name}_length", en)
     early = Signal(value.shape(), name=f"{name}_early")
@@ -206,14 +205,12 @@ class CornerBudget(wiring.Component):
         with m.If(take & self.i.payload.eof):
             m.d.comb += collecting_next.eq(0)
             m.d.sync += primed.eq(1)
-        # The request's ready is `collecting` and `quiet`, flip-flops both: `quiet` says no
-        # corner is being counted, kept from the counting pipeline's valid flags a clock ahead
-        # (worked out from them it ran, with the request's handshake, across the device: a
-        # 150 MHz ULX3S build stopped there, from the request's valid to its reset, 8.3 ns).
-        # Kept with the corner being taken and `collecting_next`, it stopped one on the
-        # output's ready through the input's handshake (7.4 ns, 4 logic levels); neither is
-        # needed: a corner taken keeps `collecting` set, the frame's closing record being no
-        # corner.
+        # The request's ready is `collecting` and `quiet`, flip-flops both, so that the
+        # request's handshake does not run across the device through the counting pipeline:
+        # `quiet` says no corner is being counted, kept from the counting pipeline's valid
+        # flags a clock ahead, and from them alone, so that the output's ready stays off it
+        # too (a corner taken keeps `collecting` set, the frame's closing record being no
+        # corner).
         valids = [a_valid, l_valid, sh_valid, *c_valid]
         quiet = Signal(init=1)
         m.d.sync += quiet.eq(~Cat(*valids[:-1]).any())
@@ -249,9 +246,8 @@ class CornerBudget(wiring.Component):
         lowered = Signal(signed(_CODE.width + 2 + fx.BUDGET_STEP))
         chosen = Signal(_CODE)
 
-        # The SCAN state, a flip-flop of its own: it picks the memory's address, and decoded
-        # from the state it ran into the read address (a 150 MHz ULX3S build stopped there,
-        # 7.5 ns).
+        # The SCAN state, a flip-flop of its own: it picks the memory's address, which then
+        # starts from a flip-flop rather than from the state decoded.
         scanning = Signal()
         m.d.comb += [
             hist.r_addr.eq(Mux(scanning, j, b_code)),
@@ -319,11 +315,10 @@ class CornerBudget(wiring.Component):
                 m.d.sync += chosen.eq(Mux(found, found_bin, Mux(lowered < 1, 1, lowered)))
                 m.next = "FLOOR"
             # The bin's floor, then less one, a shift and a subtraction in two clocks; whether
-            # the answer is the floor is registered with it, so the subtraction has a
-            # multiplexer of flip-flops after it (decided from `count == 0` in RESULT, a
-            # 150 MHz ULX3S build stopped there, 8.0 ns). The comparisons with 0 are
-            # flip-flops, set in LOWER: made here, they stopped one on `special` (7.0 ns,
-            # 4 logic levels).
+            # the answer is the floor is registered with it, so that the subtraction has a
+            # multiplexer of flip-flops after it rather than the comparison `count == 0`. The
+            # comparisons with 0 are flip-flops, set in LOWER, so that `special` is a gate of
+            # flip-flops.
             with m.State("FLOOR"):
                 m.d.sync += [floor.eq(_hist_floor(chosen)),
                              special.eq(no_target | (~found & no_count)),

@@ -181,9 +181,8 @@ class HarrisDetector(wiring.Component):
             # The sub-pixel unit's line buffers spread the pipeline over more of the device:
             # a skid buffer on either side of it gives it, and the stages up to the Harris
             # stage, a ready of their own, a flip-flop like the tail's, so that no enable
-            # crosses the whole design (150 MHz ULX3S builds stopped on the tail's ready,
-            # routed 4.5 ns across the device into the Gaussian's registers, and with one skid
-            # buffer, 3.7 to 4.1 ns into the sub-pixel unit's).
+            # crosses the whole design: one before the unit keeps the tail's ready out of the
+            # Gaussian's registers, one after it out of the unit's.
             units["harris_skid"] = SkidBuffer(framed(harris.output_layout))
             units["subpixel"] = last = SubPixel(harris.output_layout, max_width=cfg.max_width,
                                                 gated=False, fabric=fabric)

@@ -12,9 +12,8 @@ from .stream import Latency, Stage, register, stage
 
 __all__ = ["HarrisExtractor"]
 
-#: Terms of the score added a clock: one carry chain, as two. Three terms (two chains in series
-#: on the iCE40, which has no three-input adder) were the 42 MHz iCEBreaker build's critical
-#: path, 21.9 ns, past the 20.8 ns of 48 MHz.
+#: Terms of the score added a clock: one carry chain, as two. Three terms are two chains in
+#: series on the iCE40, which has no three-input adder, too long for 48 MHz.
 _K_TERMS = 2
 
 

@@ -34,16 +34,14 @@ class PixelManagementUnit(Stage):
     flush_from_flip_flop : bool
         Whether "an end of frame is right of the centre and the newest item ends a line",
         from which the unit decides to shift on its own, is kept in a flip-flop, so that the
-        shift's enable is a gate of flip-flops (for a wide window, whose enable reaches many
-        of them; a 150 MHz ULX3S build stopped on the sub-pixel unit's, decoded from the
-        items' flags, 7.4 ns).
+        shift's enable is a gate of flip-flops rather than decoded from the items' flags (for
+        a wide window, whose enable reaches many of them).
     fabric : Fabric
         Whether those columns are zeroed into registers as the items shift, so that the
         window's consumers read flip-flops, or by logic after the shift register
         (:attr:`~.fabric.Fabric.mask_after_window_registers`: on the ECP5, whose flip-flops
-        take a synchronous reset only over their enable, a 150 MHz ULX3S build stopped on the
-        pipeline's ready into the zeroing's reset, 7.26 ns). The window is the same either
-        way.
+        take a synchronous reset only over their enable, zeroing into registers puts the
+        pipeline's ready on the zeroing's reset). The window is the same either way.
 
     Attributes
     ----------
@@ -165,14 +163,13 @@ class PixelManagementUnit(Stage):
         # The window is the shift register itself: the output is decoded from it, so that the
         # items are not held twice (an iCE40 spends a whole logic cell on each copied bit).
         # Columns outside the line are zeroed as the items shift, into registers, so that the
-        # window's consumers add flip-flops, not a mask ahead of their carry chains (a 48 MHz
-        # iCE40 build stopped on the Gaussian's pair sums behind the mask, 21.3 ns, 11.2 ns of
-        # it logic). An item that is not live holds zero (the input's value is zero when it is
-        # not valid), so only a line end between a column and the centre masks it. Left of the
-        # centre an item is masked in place: the line end it crossed stays between it and the
-        # centre as it moves left. Right of the centre it is still to be the centre, so its
-        # masked value is a copy, whose mask is the LUT its flip-flop packs with; the copy
-        # needs no reset, as every step writes it and no window is valid before a step.
+        # window's consumers add flip-flops, not a mask ahead of their carry chains. An item
+        # that is not live holds zero (the input's value is zero when it is not valid), so
+        # only a line end between a column and the centre masks it. Left of the centre an item
+        # is masked in place: the line end it crossed stays between it and the centre as it
+        # moves left. Right of the centre it is still to be the centre, so its masked value is
+        # a copy, whose mask is the LUT its flip-flop packs with; the copy needs no reset, as
+        # every step writes it and no window is valid before a step.
         # With `mask_after_window_registers` the mask is a LUT after the shift register instead.
         masked_in = self._zero_outside and not self._fabric.mask_after_window_registers
         win = [regs[j].value for j in range(n)]

@@ -141,10 +141,9 @@ class GridSelection(wiring.Component):
         # The words are plain bit vectors seen through the word's layout. A signal of an array
         # layout also names each of its entries (`fm_old[2]`, …), and Yosys 0.71, reading
         # ABC's mapping back (abc_ops_reintegrate), names bit 2 of `fm_old` `fm_old[2]` too,
-        # and takes the one for the other: on the ULX3S design synth_ecp5 stopped there on a
-        # failed assertion (`GetSize(conn.first) == GetSize(conn.second)`), and where a single
-        # bit of each meets, it joins the two bits without a word. A plain vector has no
-        # entries' names.
+        # and takes the one for the other: it fails an assertion
+        # (`GetSize(conn.first) == GetSize(conn.second)`), or, where a single bit of each
+        # meets, joins the two bits without a word. A plain vector has no entries' names.
         def word_signal(name):
             return word(Signal(word.size, name=name, src_loc_at=1))
 
@@ -152,22 +151,19 @@ class GridSelection(wiring.Component):
         # writes holds a corner, strongest first, and the emitter clears the words it reads,
         # so the flag says whether the first entry holds one, as a bit of the read.
         # With 8 entries a word takes 24 of the ECP5's block RAMs, spread over the device, and
-        # which side owns a bank reaches every one: from its flip-flop, through the choice of
-        # write data, into the blocks across the device, a 150 MHz ULX3S build stopped at
-        # 6.9 ns. Where the fabric asks, the bank's inputs are registered, so that choice is
-        # made by the owner's flip-flop and the blocks are fed from flip-flops of their own.
+        # which side owns a bank reaches every one, through the choice of write data. Where
+        # the fabric asks, the bank's inputs are registered, so that choice is made by the
+        # owner's flip-flop and the blocks across the device are fed from flip-flops of
+        # their own.
         banks = []
         for b in range(2):
             m.submodules[f"bank{b}"] = mem = self._bank(unsigned(word.size + 1))
             banks.append(mem)
         # The reads are registered once more, in flip-flops: the fill's from the bank of its
         # pixel, enabled with the fill, and the emitter's from its bank, so that the fill's
-        # forwarding starts from flip-flops (from the block RAM's output register, across the
-        # device, through the choice of bank into `old`, a 150 MHz ULX3S build stopped at
-        # 7.2 ns, 3 logic levels, 5.5 ns of routing) and takes one word from the memories,
-        # not one a bank (with the bank's inputs registered, the forwarding's longer history
-        # and both banks' words, from the choice's flip-flops into `old`, took 7.2 ns, 4 logic
-        # levels). The fill path and the emitter follow the latency with it.
+        # forwarding starts from flip-flops rather than from the block RAMs across the device,
+        # and chooses among one word from the memories, not one a bank. The fill path and
+        # the emitter follow the latency with it.
         fill_read = Signal(word.size + 1, reset_less=True)
         e_read = Signal(word.size + 1, reset_less=True)
         lat = self._read_latency(banks[0])
@@ -227,18 +223,16 @@ class GridSelection(wiring.Component):
         hazard = Signal()
         p = self.i.payload
         # Whether the fill's bank is claimed is a flip-flop of its own, kept from both next
-        # values, so that the input's ready is a LUT of three flip-flops: with the bank's bit
-        # picked from `claimed` the skid buffer before the selection stopped a 150 MHz ULX3S
-        # build on its enables, from `advance` through the ready (7.9 ns, 4 logic levels).
+        # values, so that the input's ready, which enables the skid buffer before the
+        # selection, is a LUT of three flip-flops rather than the bank's bit picked from
+        # `claimed`.
         bank_claimed = Signal()
         m.d.comb += self.i.ready.eq(advance & ~hazard & ~bank_claimed)
         take = self.i.valid & self.i.ready
 
         # Taking the pixel, and the read of its cell.
-        # The band's end, from flip-flops: with `ly` compared with the cell's last line here,
-        # a 150 MHz ULX3S build stopped on the input's handshake, from `ly` through that
-        # comparison and the take into the enables of the band's registers (7.2 ns, 4 logic
-        # levels).
+        # The band's end, from flip-flops (`ly_last`), so that no comparison of `ly` lies
+        # between the input's handshake and the enables of the band's registers.
         band_end = p.eol & (ly_last | p.eof)
         corner = p.value.mask
         taken = Signal(f_layout)
@@ -297,12 +291,11 @@ class GridSelection(wiring.Component):
         # When the word comes out, the corner 2 ahead is merging, the one 3 ahead writing and
         # the others in the history; whether each is of the same cell is worked out a clock
         # before, into `same`.
-        # The choice among them and the read is one-hot, registered, so that the
-        # word is an AND-OR of flip-flops, two logic levels (a priority chain of multiplexers
-        # took three, from the fill's bank bit across the device into `old`, 7.5 ns in a
-        # 150 MHz ULX3S build); the comparisons are made a clock before that, with the pixels
-        # one place behind (the fill moves in step), and the priority from them (both in one
-        # clock took 7.1 ns).
+        # The choice among them and the read is one-hot, registered, so that the word is an
+        # AND-OR of flip-flops, two logic levels, where a priority chain of multiplexers is
+        # three; the comparisons are made a clock before that, with the pixels one place
+        # behind (the fill moves in step), and the priority from them, so that comparisons
+        # and priority are not in one clock.
         ahead = [f[lat + 1], fm, fw, *hist]
         words = [merged, fw_word, *hist_word, fill_read[:word.size]]
         use = Signal(len(words))
@@ -323,8 +316,7 @@ class GridSelection(wiring.Component):
             m.d.sync += [old.eq(forwarded), fm_old.eq(old), fw_word.eq(merged),
                          fw_write.eq(fm.valid & fm.cand & fm_gt[k_max - 1])]
             # score > old as the sign of old − score: a carry chain alone, where Yosys maps
-            # the comparison to a shorter chain with LUTs after it for the top bits (a 150 MHz
-            # ULX3S build stopped there, 7.5 ns).
+            # the comparison to a shorter chain with LUTs after it for the top bits.
             for k in range(k_max):
                 m.d.sync += fm_gt[k].eq((old[k].score - f[lat + 1].entry.score)[-1])
             m.d.sync += [word_.eq(newer) for word_, newer in zip(hist_word, [fw_word, *hist_word])]
@@ -358,9 +350,8 @@ class GridSelection(wiring.Component):
         # The emitter's word loads in LATCH and shifts as each entry is taken, on enables
         # from flip-flops alone: `e_latch` is the LATCH state, and `e_sending` is EMIT with an
         # entry left to send (not all sent, the next one not empty), kept as the word loads
-        # (its flag) and shifts, rather than the entry's score compared with 0 (a 150 MHz
-        # ULX3S build stopped there, 9.1 ns, and on that comparison of the read, 8.5) or the
-        # state decoded (8.3 ns).
+        # (its flag) and shifts, rather than the entry's score compared with 0 or the state
+        # decoded.
         e_latch = Signal()
         e_close = Signal()
         e_done = Signal()
@@ -386,9 +377,9 @@ class GridSelection(wiring.Component):
             # The emitter reads its bank at e_col on every clock; the word comes `lat` clocks
             # after SCAN.
             with m.State("SCAN"):
-                # The bank's first line, a register for the record's sum (picked by `e_bank`
-                # before it, that sum stopped a 150 MHz ULX3S build, 6.9 ns); it holds while
-                # the bank is emitted.
+                # The bank's first line, a register, so that the record's sum starts from a
+                # flip-flop rather than from the choice by `e_bank`; it holds while the bank
+                # is emitted.
                 m.d.sync += e_y.eq(cur_y)
                 with m.If(e_col == cur_cols):
                     m.d.sync += [e_close.eq(cur_last), e_done.eq(~cur_last)]
@@ -416,15 +407,13 @@ class GridSelection(wiring.Component):
 
         # CLOSE_OR_DONE, as the flip-flops `e_close` (the frame's closing record to send) and
         # `e_done` (none), set as the state is entered: the bank's release, into `claimed`,
-        # `full` and the emitter's bank, is then a few gates of flip-flops (decoded from the
-        # state and the bank's `last` it stopped a 150 MHz ULX3S build, 7.4 ns).
+        # `full` and the emitter's bank, is then a few gates of flip-flops rather than the
+        # state and the bank's `last` decoded.
         with m.If(e_close):
             m.d.comb += e_offer.eq(1)
         # The record offered: the word's first entry, or with `e_close` the frame's closing
         # record, whatever the state (it is taken only when offered), so that the sums start
-        # from flip-flops (decoded from the state before them, a 150 MHz ULX3S build stopped
-        # there, from the state through the sum into the output register, 7.1 ns, 4 logic
-        # levels).
+        # from flip-flops, with no state decoded before them.
         entry_k = e_word[0]
         m.d.comb += [
             e_record.x.eq(Mux(e_close, Mux(e_bank, last_x[1], last_x[0]), e_x + entry_k.lx)),
@@ -486,9 +475,8 @@ class GridSelection(wiring.Component):
         # The emitter's word: loaded from its bank's read, flag included, and shifted as each
         # entry is taken (one mux per entry, not per index). The shift's enable reaches every
         # flip-flop of the word, so it is one LUT of flip-flops: `e_go` is `e_sending` with no
-        # corner passing straight through, kept from both flags' next values (a 150 MHz
-        # ULX3S build stopped on the enable decoded from `o.valid`, `bypass` and `e_sending`,
-        # 7.7 ns, 3 logic levels).
+        # corner passing straight through, kept from both flags' next values rather than
+        # decoded from `o.valid`, `bypass` and `e_sending`.
         e_go = Signal()
         e_sending_next = Signal()
         bypass_next = Mux(advance, fm.valid & fm.bypass, bypass)

@@ -147,8 +147,8 @@ class StreamBuffer(Stage):
         line = Signal(range(n))                  # input line, saturating at rows − 1
         flush = Signal(range(r + 1))             # flush lines begun; 0 when not flushing
         # flush != 0, a flip-flop of its own, which the step and the counters' enables take in
-        # place of `flush`'s bits (decoded from them, from the pipeline's ready to `flush`'s
-        # enable stopped a 150 MHz ULX3S build, 7.3 ns, 4 logic levels).
+        # place of `flush`'s bits, so that the pipeline's ready meets a flip-flop there rather
+        # than `flush` decoded.
         flushing = Signal()
 
         advance = self.o.ready                   # in step with the pipeline (stream.register)

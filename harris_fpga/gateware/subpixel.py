@@ -84,8 +84,8 @@ class SubPixel(Stage):
         self._input_layout = input_layout
         self._fabric = fabric
         # Six lines of scores span many block RAMs: their columns are written back from a
-        # register (a 150 MHz ULX3S build stopped on a read crossing the device through the
-        # forwarding into another block's write, 7.5 ns, 5.9 ns of it routing).
+        # register, so that a read does not cross the device through the forwarding into
+        # another block's write in one clock.
         self._lines = StreamBuffer(input_layout, rows=_SIZE, max_width=max_width, gated=gated,
                                    fabric=replace(fabric, line_write_from_register=True))
         self._taps = input_layout["taps"].shape
@@ -153,8 +153,8 @@ class SubPixel(Stage):
                                                      fabric=self._fabric)
         wiring.connect(m, vsum, pmu.i)
         # The window, zeroed outside the line (in the unit's registers, or by logic after
-        # them), is registered before it is summed (the zeroing and an adder in one clock
-        # stopped a 150 MHz ULX3S build, 7.1 ns).
+        # them), is registered before it is summed, so that the zeroing and an adder are not
+        # in one clock.
         column = data.StructLayout({"v0": fx.VSUM, "v1": fx.VMOMENT})
         w, window = stage(m, pmu.o, data.StructLayout({
             "win": data.ArrayLayout(column, _SIZE), "centre": centre_layout}), name="window")
@@ -177,8 +177,7 @@ class SubPixel(Stage):
 
         # A skid buffer between the sums and the divider gives each half a ready of its own, a
         # flip-flop: the unit's line buffers and the stages after them spread over the device,
-        # and one ready reaching them all stopped 150 MHz ULX3S builds, routed 3.7 to 4.1 ns
-        # across it.
+        # and one ready reaching them all would be routed across it.
         m.submodules.sums_skid = sums_skid = SkidBuffer(framed(sums_layout))
         wiring.connect(m, sums, sums_skid.i)
         sums = sums_skid.o
@@ -243,8 +242,8 @@ class SubPixel(Stage):
                          v.big[a].eq(pv.mag[a] >= pv.t)]
 
         # One quotient bit per stage, the highest first; the step fits where the difference's
-        # borrow is clear, so each stage is one carry chain (a comparison and a subtraction
-        # took two, 6.7 ns in a 150 MHz ULX3S build).
+        # borrow is clear, so each stage is one carry chain, where a comparison and a
+        # subtraction would be two.
         for bit in reversed(range(_F + 1)):
             prev = s
             s, v = self._stage(m, prev, div, f"div{bit}")

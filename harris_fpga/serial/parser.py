@@ -153,8 +153,8 @@ class FrameParser(wiring.Component):
         # Where the next pixel lies, as the columns and lines left in the frame after it and
         # flags for "last of its line", "in the last line" and "last of the frame", all
         # registers, with the header's width and height less one for the reloads. The column
-        # count is only as wide as `max_width` needs (a wider frame is refused): its
-        # decrement's carry chain was the critical path of a 48 MHz iCE40 build.
+        # count is only as wide as `max_width` needs (a wider frame is refused), so that its
+        # decrement's carry chain is no longer than it must be.
         cols_left = Signal(range(self._max_width))
         rows_left = Signal(COORD)
         at_eol = Signal()
@@ -200,9 +200,9 @@ class FrameParser(wiring.Component):
         ]
 
         # The idle timer: cleared or advanced as each state says. The counter follows a clock
-        # late, from registers, so that the states' conditions stay off its enables (a 48 MHz
-        # build stopped there); `idle_done` is cleared at once, so a timeout never follows a
-        # clear, and comes a clock later than the counter's last step.
+        # late, from registers, so that the states' conditions stay off its enables;
+        # `idle_done` is cleared at once, so a timeout never follows a clear, and comes a
+        # clock later than the counter's last step.
         idle_clear = Signal()
         idle_step = Signal()
         clear_late = Signal()
