@@ -132,65 +132,9 @@ class FrameParser(wiring.Component):
         # its own (the header's checks).
         m = Module()
         m.submodules.crc = crc16 = CRC16.create()
-
-        # The state, one-hot: each state's flip-flop is set by the moves into it and kept
-        # until a move out of it, so each is a gate or two of the conditions that move.
-        state = Signal(len(_STATES), init=1)
-        at = {name: state[n] for n, name in enumerate(_STATES)}
-        into = {name: Signal(name=f"into_{name}") for name in _STATES}
-        out_of = {name: Signal(name=f"out_of_{name}") for name in _STATES}
-        m.d.sync += [state[n].eq(into[name] | at[name] & ~out_of[name])
-                     for n, name in enumerate(_STATES)]
-
-        def goto(here, there):
-            m.d.comb += [out_of[name].eq(1) for name in here] + [into[there].eq(1)]
-
-        matched = Signal(range(len(SYNC)))
-        header = Signal(8 * _HEADER_BYTES)
-        count = Signal(range(_HEADER_BYTES))
-        fields = data.View(_HEADER_LAYOUT, header)
-
-        # Where the next pixel lies, as the columns and lines left in the frame after it and
-        # flags for "last of its line", "in the last line" and "last of the frame", all
-        # registers, with the header's width and height less one for the reloads. The column
-        # count is only as wide as `max_width` needs (a wider frame is refused), so that its
-        # decrement's carry chain is no longer than it must be.
-        cols_left = Signal(range(self._max_width))
-        rows_left = Signal(COORD)
-        at_eol = Signal()
-        last_row = Signal()
-        at_eof = Signal()
-        width_less1 = Signal(range(self._max_width))
-        width_is1 = Signal()
-        width_is2 = Signal()
-        cols_is1 = Signal()                     # cols_left == 1, and rows_left == 1: kept
-        rows_is1 = Signal()                     # ready a clock ahead (rule 6)
-        status = Signal(_STATUS)
-        idle = Signal(range(self._idle_cycles + 1))
-        idle_done = Signal()                    # idle == idle_cycles, a clock ahead
-        first = Signal()
-        checks = Signal(4)                      # the header's checks, each registered
-
-        crc_start = Signal()
-        crc_valid = Signal()
-        crc_data = Signal(8, reset_less=True)
-        m.d.comb += [crc16.start.eq(crc_start), crc16.valid.eq(crc_valid),
-                     crc16.data.eq(crc_data)]
-        m.d.sync += [crc_start.eq(0), crc_valid.eq(0)]
-
-        # The received byte, held until a state takes it, with whether it is each byte of the
-        # sync word. A byte every other clock is far more than the line brings.
-        byte = Signal(UARTByte, reset_less=True)
-        byte_valid = Signal()
-        byte_is = Signal(len(SYNC), reset_less=True)
-        take = Signal()
-        m.d.comb += self.i.ready.eq(~byte_valid)
-        with m.If(self.i.valid & ~byte_valid):
-            m.d.sync += [byte_valid.eq(1), byte.eq(self.i.payload),
-                         byte_is.eq(Cat(self.i.payload.data == expected for expected in SYNC))]
-        with m.If(take):
-            m.d.sync += byte_valid.eq(0)
-
+        s = _Shared(m, crc16, max_width=self._max_width)
+        self._receive(m, s)
+        fields = s.fields
         m.d.comb += [
             self.threshold.eq(fields.threshold),
             self.budget.eq(fields.budget),
@@ -198,205 +142,309 @@ class FrameParser(wiring.Component):
             self.start.payload.width.eq(fields.width),
             self.start.payload.height.eq(fields.height),
         ]
+        self._idle_timer(m, s)
+        self._pixel_output(m, s)
+        self._feed(m, s)
+        self._find_header(m, s)
+        self._accept(m, s)
+        self._frame(m, s)
+        return m
 
-        # The idle timer: cleared or advanced as each state says. The counter follows a clock
-        # late, from registers, so that the states' conditions stay off its enables;
-        # `idle_done` is cleared at once, so a timeout never follows a clear, and comes a
-        # clock later than the counter's last step.
-        idle_clear = Signal()
-        idle_step = Signal()
+    def _receive(self, m, s):
+        """The received byte, held until a state takes it, with whether it is each byte of
+        the sync word, so that `i.ready` and the sync logic start from flip-flops. A byte
+        every other clock is far more than the line brings.
+        """
+        m.d.comb += self.i.ready.eq(~s.byte_valid)
+        with m.If(self.i.valid & ~s.byte_valid):
+            m.d.sync += [s.byte_valid.eq(1), s.byte.eq(self.i.payload),
+                         s.byte_is.eq(Cat(self.i.payload.data == expected for expected in SYNC))]
+        with m.If(s.take):
+            m.d.sync += s.byte_valid.eq(0)
+
+    def _idle_timer(self, m, s):
+        """The idle timer: cleared or advanced as each state says. The counter follows a
+        clock late, from registers, so that the states' conditions stay off its enables;
+        `idle_done` is cleared at once, so a timeout never follows a clear, and comes a clock
+        later than the counter's last step.
+        """
+        idle = Signal(range(self._idle_cycles + 1))
         clear_late = Signal()
         step_late = Signal()
-        m.d.sync += [clear_late.eq(idle_clear), step_late.eq(idle_step)]
+        m.d.sync += [clear_late.eq(s.idle_clear), step_late.eq(s.idle_step)]
         with m.If(clear_late):
             m.d.sync += idle.eq(0)
         with m.Elif(step_late):
             m.d.sync += idle.eq(idle + 1)
-        with m.If(idle_clear):
-            m.d.sync += idle_done.eq(0)
+        with m.If(s.idle_clear):
+            m.d.sync += s.idle_done.eq(0)
         with m.Elif(step_late & ~clear_late):
-            m.d.sync += idle_done.eq(idle == self._idle_cycles - 1)
+            m.d.sync += s.idle_done.eq(idle == self._idle_cycles - 1)
 
-        # The pixel output register: loaded with the next pixel (a received byte while the
-        # frame's pixels come, a zero while it is padded) whenever it is empty. That is a pixel
-        # every other clock at most, far more than the line brings, and it keeps the
-        # detector's input ready off the paths into the byte register and the state: whether
-        # a byte is taken is decided from flip-flops alone.
+    def _pixel_output(self, m, s):
+        """The pixel output register: loaded with the next pixel (a received byte while the
+        frame's pixels come, a zero while it is padded) whenever it is empty. That is a pixel
+        every other clock at most, far more than the line brings, and it keeps the detector's
+        input ready off the paths into the byte register and the state: whether a byte is
+        taken is decided from flip-flops alone. The position flags follow each pixel loaded.
+        """
+        at = s.at
         pixel_taken = self.o.valid & self.o.ready
         load = Signal()
-        value = Signal(8)
-        m.d.comb += [take.eq(byte_valid & (at["hunt"] | at["header"]
-                                           | at["pixels"] & ~self.o.valid)),
-                     load.eq((byte_valid & at["pixels"] | at["pad"]) & ~self.o.valid),
-                     value.eq(Mux(at["pad"], 0, byte.data))]
+        m.d.comb += [s.take.eq(s.byte_valid & (at["hunt"] | at["header"]
+                                               | at["pixels"] & ~self.o.valid)),
+                     load.eq((s.byte_valid & at["pixels"] | at["pad"]) & ~self.o.valid),
+                     s.value.eq(Mux(at["pad"], 0, s.byte.data))]
         with m.If(pixel_taken):
-            m.d.sync += [self.o.valid.eq(0), first.eq(0)]
-            with m.If(first):
+            m.d.sync += [self.o.valid.eq(0), s.first.eq(0)]
+            with m.If(s.first):
                 m.d.sync += self.start.valid.eq(1)
         with m.If(load):
             m.d.sync += [
                 self.o.valid.eq(1),
-                self.o.payload.data.eq(value), self.o.payload.eol.eq(at_eol),
-                self.o.payload.eof.eq(at_eof),
-                crc_valid.eq(1),
-                cols_left.eq(cols_left - 1), cols_is1.eq(cols_left == 2), at_eol.eq(cols_is1),
-                at_eof.eq(cols_is1 & last_row),
+                self.o.payload.data.eq(s.value), self.o.payload.eol.eq(s.at_eol),
+                self.o.payload.eof.eq(s.at_eof),
+                s.crc_valid.eq(1),
+                s.cols_left.eq(s.cols_left - 1), s.cols_is1.eq(s.cols_left == 2),
+                s.at_eol.eq(s.cols_is1), s.at_eof.eq(s.cols_is1 & s.last_row),
             ]
-            with m.If(at_eol):
-                m.d.sync += [cols_left.eq(width_less1), cols_is1.eq(width_is2),
-                             at_eol.eq(width_is1), at_eof.eq(width_is1 & rows_is1),
-                             rows_left.eq(rows_left - 1), rows_is1.eq(rows_left == 2),
-                             last_row.eq(rows_is1)]
+            with m.If(s.at_eol):
+                m.d.sync += [s.cols_left.eq(s.width_less1), s.cols_is1.eq(s.width_is2),
+                             s.at_eol.eq(s.width_is1), s.at_eof.eq(s.width_is1 & s.rows_is1),
+                             s.rows_left.eq(s.rows_left - 1), s.rows_is1.eq(s.rows_left == 2),
+                             s.last_row.eq(s.rows_is1)]
             with m.If(at["pixels"]):
-                m.d.sync += status.eq(status
-                                      | Mux(byte.overrun, STATUS_OVERRUN, 0)
-                                      | Mux(byte.framing_error, STATUS_FRAMING, 0))
-            with m.If(at_eof):
-                goto(("pixels", "pad"), "summary")
+                m.d.sync += s.status.eq(s.status
+                                        | Mux(s.byte.overrun, STATUS_OVERRUN, 0)
+                                        | Mux(s.byte.framing_error, STATUS_FRAMING, 0))
+            with m.If(s.at_eof):
+                s.goto(m, ("pixels", "pad"), "summary")
         with m.If(self.start.valid & self.start.ready):
             m.d.sync += self.start.valid.eq(0)
         with m.If(self.summary.valid & self.summary.ready):
             m.d.sync += self.summary.valid.eq(0)
 
-        # The byte the sync and header logic see: the received one, or, while a header that
-        # failed its check is replayed, the oldest byte of the header register.
-        replayed = Signal(range(_HEADER_BYTES))
-        found = Signal()                         # a sync word was found in the replay
-        feed = Signal(8)
-        m.d.comb += feed.eq(Mux(at["replay"], header[:8], byte.data))
-        # Whether it is each byte of the sync word: for the oldest header byte, compared as
-        # the header shifts, so that the sync logic is a gate away from flip-flops.
-        head_is = Signal(len(SYNC))
-        feed_is = Signal(len(SYNC))
-        m.d.comb += feed_is.eq(Mux(at["replay"], head_is, byte_is))
+    def _feed(self, m, s):
+        """The byte the sync and header logic see: the received one, or, while a header that
+        failed its check is replayed, the oldest byte of the header register; and the CRC's
+        input, a register a clock after the byte, so that the CRC starts from flip-flops.
+        """
+        at = s.at
+        m.d.comb += s.feed.eq(Mux(at["replay"], s.header[:8], s.byte.data))
+        m.d.comb += s.feed_is.eq(Mux(at["replay"], s.head_is, s.byte_is))
+        m.d.sync += s.crc_data.eq(Mux(at["pixels"] | at["pad"], s.value, s.feed))
 
-        def shift_header():
-            m.d.sync += [header.eq(Cat(header[8:], feed)),
-                         head_is.eq(Cat(header[8:16] == expected for expected in SYNC))]
+    def _shift_header(self, m, s):
+        """Shift ``feed`` into the header register, with the next oldest byte's comparisons."""
+        m.d.sync += [s.header.eq(Cat(s.header[8:], s.feed)),
+                     s.head_is.eq(Cat(s.header[8:16] == expected for expected in SYNC))]
 
-        m.d.sync += crc_data.eq(Mux(at["pixels"] | at["pad"], value, feed))
+    def _hunt(self, m, s, valid):
+        """Match ``feed`` against the sync word; True once the whole word has been seen."""
+        complete = Signal()
+        with m.If(valid):
+            with m.Switch(s.matched):
+                for n in range(len(SYNC)):
+                    with m.Case(n):
+                        with m.If(s.feed_is[n]):
+                            if n == len(SYNC) - 1:
+                                m.d.sync += [s.matched.eq(0), s.count.eq(0), s.crc_start.eq(1)]
+                                m.d.comb += complete.eq(1)
+                            else:
+                                m.d.sync += s.matched.eq(n + 1)
+                        with m.Else():
+                            m.d.sync += s.matched.eq(s.feed_is[0])
+        return complete
 
-        def hunt(m, valid):
-            """Match ``feed`` against the sync word; True once the whole word has been seen."""
-            complete = Signal()
-            with m.If(valid):
-                with m.Switch(matched):
-                    for n in range(len(SYNC)):
-                        with m.Case(n):
-                            with m.If(feed_is[n]):
-                                if n == len(SYNC) - 1:
-                                    m.d.sync += [matched.eq(0), count.eq(0), crc_start.eq(1)]
-                                    m.d.comb += complete.eq(1)
-                                else:
-                                    m.d.sync += matched.eq(n + 1)
-                            with m.Else():
-                                m.d.sync += matched.eq(feed_is[0])
-            return complete
-
-        # A sync word or header that stops coming is given up after `idle_cycles`, as a
-        # frame's pixels are: a partial header costs only itself once the line goes idle.
+    def _find_header(self, m, s):
+        """The states that look for a header: hunting for the sync word, taking the header's
+        bytes, and replaying a header that failed its check. A sync word or header that stops
+        coming is given up after `idle_cycles`, as a frame's pixels are: a partial header
+        costs only itself once the line goes idle.
+        """
+        at, goto = s.at, s.goto
         with m.If(at["hunt"]):
             # The sync word has no prefix that is also its suffix, so on a mismatch the only
             # partial match left is its first byte.
-            m.d.comb += self.hunting.eq(~matched.any())
-            with m.If(hunt(m, byte_valid)):
-                goto(("hunt",), "header")
-            with m.If(byte_valid | ~matched.any()):
-                m.d.comb += idle_clear.eq(1)
-            with m.Elif(idle_done):
-                m.d.comb += idle_clear.eq(1)
-                m.d.sync += matched.eq(0)
+            m.d.comb += self.hunting.eq(~s.matched.any())
+            with m.If(self._hunt(m, s, s.byte_valid)):
+                goto(m, ("hunt",), "header")
+            with m.If(s.byte_valid | ~s.matched.any()):
+                m.d.comb += s.idle_clear.eq(1)
+            with m.Elif(s.idle_done):
+                m.d.comb += s.idle_clear.eq(1)
+                m.d.sync += s.matched.eq(0)
             with m.Else():
-                m.d.comb += idle_step.eq(1)
+                m.d.comb += s.idle_step.eq(1)
 
         with m.If(at["header"]):
-            with m.If(byte_valid):
-                m.d.comb += idle_clear.eq(1)
-                shift_header()
-                m.d.sync += [count.eq(count + 1), crc_valid.eq(count < _CRC_BYTES)]
-                with m.If(count == _HEADER_BYTES - 1):
-                    goto(("header",), "check")
-            with m.Elif(idle_done):
-                m.d.comb += idle_clear.eq(1)
-                goto(("header",), "hunt")
+            with m.If(s.byte_valid):
+                m.d.comb += s.idle_clear.eq(1)
+                self._shift_header(m, s)
+                m.d.sync += [s.count.eq(s.count + 1), s.crc_valid.eq(s.count < _CRC_BYTES)]
+                with m.If(s.count == _HEADER_BYTES - 1):
+                    goto(m, ("header",), "check")
+            with m.Elif(s.idle_done):
+                m.d.comb += s.idle_clear.eq(1)
+                goto(m, ("header",), "hunt")
             with m.Else():
-                m.d.comb += idle_step.eq(1)
+                m.d.comb += s.idle_step.eq(1)
 
+        replayed = Signal(range(_HEADER_BYTES))
+        found = Signal()                         # a sync word was found in the replay
         with m.If(at["replay"]):
             # The bytes of a header that failed its check are hunted through again, so a good
             # header that began inside them (after a partial one) is not lost. The register
             # rotates once; the bytes after a sync word found in it end up where the header
             # state expects its first `count` bytes.
-            shift_header()
+            self._shift_header(m, s)
             m.d.sync += replayed.eq(replayed + 1)
-            complete = hunt(m, 1)
+            complete = self._hunt(m, s, 1)
             with m.If(complete):
                 m.d.sync += found.eq(1)
             with m.Elif(found):
-                m.d.sync += [crc_valid.eq(count < _CRC_BYTES), count.eq(count + 1)]
+                m.d.sync += [s.crc_valid.eq(s.count < _CRC_BYTES), s.count.eq(s.count + 1)]
             with m.If(replayed == _HEADER_BYTES - 1):
                 m.d.sync += [replayed.eq(0), found.eq(0)]
                 with m.If(found | complete):
-                    goto(("replay",), "header")
+                    goto(m, ("replay",), "header")
                 with m.Else():
-                    goto(("replay",), "hunt")
+                    goto(m, ("replay",), "hunt")
 
+    def _accept(self, m, s):
+        """The states that judge a whole header: its checks, each registered in a state of
+        its own so that no comparison meets the verdict's logic, the verdict, and the wait
+        for the previous frame's records.
+        """
+        at, goto, fields = s.at, s.goto, s.fields
         with m.If(at["check"]):
             # Each check is registered before anything acts on it, and the frame's counters
             # are loaded here whatever the verdict: they mean nothing outside a frame.
             m.d.sync += [
-                checks.eq(Cat(crc16.crc == fields.crc,
-                              (fields.width >= 1) & (fields.width <= self._max_width),
-                              fields.height >= 1,
-                              fields.threshold[MAX_THRESHOLD.bit_length():] == 0)),
-                width_less1.eq(fields.width - 1), width_is1.eq(fields.width == 1),
-                width_is2.eq(fields.width == 2),
-                cols_left.eq(fields.width - 1), cols_is1.eq(fields.width == 2),
-                at_eol.eq(fields.width == 1),
-                rows_left.eq(fields.height - 1), rows_is1.eq(fields.height == 2),
-                last_row.eq(fields.height == 1),
-                at_eof.eq((fields.width == 1) & (fields.height == 1)),
+                s.checks.eq(Cat(s.crc16.crc == fields.crc,
+                                (fields.width >= 1) & (fields.width <= self._max_width),
+                                fields.height >= 1,
+                                fields.threshold[MAX_THRESHOLD.bit_length():] == 0)),
+                s.width_less1.eq(fields.width - 1), s.width_is1.eq(fields.width == 1),
+                s.width_is2.eq(fields.width == 2),
+                s.cols_left.eq(fields.width - 1), s.cols_is1.eq(fields.width == 2),
+                s.at_eol.eq(fields.width == 1),
+                s.rows_left.eq(fields.height - 1), s.rows_is1.eq(fields.height == 2),
+                s.last_row.eq(fields.height == 1),
+                s.at_eof.eq((fields.width == 1) & (fields.height == 1)),
             ]
-            goto(("check",), "verdict")
+            goto(m, ("check",), "verdict")
 
         with m.If(at["verdict"]):
-            with m.If(checks.all()):
-                m.d.comb += idle_clear.eq(1)
-                m.d.sync += [status.eq(0), first.eq(1)]
-                goto(("verdict",), "wait")
+            with m.If(s.checks.all()):
+                m.d.comb += s.idle_clear.eq(1)
+                m.d.sync += [s.status.eq(0), s.first.eq(1)]
+                goto(m, ("verdict",), "wait")
             with m.Else():
-                m.d.sync += matched.eq(0)
-                goto(("verdict",), "replay")
+                m.d.sync += s.matched.eq(0)
+                goto(m, ("verdict",), "replay")
 
         with m.If(at["wait"]):
             # The previous frame's records must be complete before this frame's start
             # record, so its summary has to have been taken.
             with m.If(~self.summary.valid):
-                m.d.sync += crc_start.eq(1)
-                goto(("wait",), "pixels")
+                m.d.sync += s.crc_start.eq(1)
+                goto(m, ("wait",), "pixels")
 
+    def _frame(self, m, s):
+        """The states of an accepted frame: its pixels (padded with zeros once they stop for
+        `idle_cycles`, since the detector only recovers at an end of frame), its summary, and
+        the wait for its start record to be taken before hunting resumes.
+        """
+        at, goto = s.at, s.goto
         with m.If(at["pixels"]):
-            with m.If(byte_valid):
-                m.d.comb += idle_clear.eq(1)
+            with m.If(s.byte_valid):
+                m.d.comb += s.idle_clear.eq(1)
             with m.Else():
-                m.d.comb += idle_step.eq(1)
-                with m.If(idle_done):
+                m.d.comb += s.idle_step.eq(1)
+                with m.If(s.idle_done):
                     # Not while a byte is on offer: it is being taken, or held on offer by
                     # the stream rules until it is.
-                    m.d.sync += status.eq(status | STATUS_TIMEOUT)
-                    goto(("pixels",), "pad")
+                    m.d.sync += s.status.eq(s.status | STATUS_TIMEOUT)
+                    goto(m, ("pixels",), "pad")
 
         with m.If(at["summary"]):
             # Once the last pixel has been taken; the CRC register then holds it, since the
             # pixel was loaded at least two clocks ago.
             with m.If(~self.o.valid):
                 m.d.sync += [self.summary.valid.eq(1),
-                             self.summary.payload.status.eq(status),
-                             self.summary.payload.pixel_crc.eq(crc16.crc)]
-                goto(("summary",), "drain")
+                             self.summary.payload.status.eq(s.status),
+                             self.summary.payload.pixel_crc.eq(s.crc16.crc)]
+                goto(m, ("summary",), "drain")
 
         with m.If(at["drain"]):
             with m.If(~self.start.valid):
-                goto(("drain",), "hunt")
+                goto(m, ("drain",), "hunt")
 
-        return m
+
+class _Shared:
+    """The signals that more than one part of :class:`FrameParser`'s logic reads or drives:
+    the state, the header register, the frame's position, the CRC's inputs and the received
+    byte; each part's own stay in its method, so that what couples the parts is here.
+    """
+
+    def __init__(self, m, crc16, *, max_width):
+        self.crc16 = crc16
+        # The state, one-hot: each state's flip-flop is set by the moves into it and kept
+        # until a move out of it, so each is a gate or two of the conditions that move.
+        self.state = state = Signal(len(_STATES), init=1)
+        self.at = {name: state[n] for n, name in enumerate(_STATES)}
+        self.into = {name: Signal(name=f"into_{name}") for name in _STATES}
+        self.out_of = {name: Signal(name=f"out_of_{name}") for name in _STATES}
+        m.d.sync += [state[n].eq(self.into[name] | self.at[name] & ~self.out_of[name])
+                     for n, name in enumerate(_STATES)]
+
+        self.matched = Signal(range(len(SYNC)))
+        self.header = Signal(8 * _HEADER_BYTES)
+        self.count = Signal(range(_HEADER_BYTES))
+        self.fields = data.View(_HEADER_LAYOUT, self.header)
+
+        # Where the next pixel lies, as the columns and lines left in the frame after it and
+        # flags for "last of its line", "in the last line" and "last of the frame", all
+        # registers, with the header's width and height less one for the reloads. The column
+        # count is only as wide as `max_width` needs (a wider frame is refused), so that its
+        # decrement's carry chain is no longer than it must be.
+        self.cols_left = Signal(range(max_width))
+        self.rows_left = Signal(COORD)
+        self.at_eol = Signal()
+        self.last_row = Signal()
+        self.at_eof = Signal()
+        self.width_less1 = Signal(range(max_width))
+        self.width_is1 = Signal()
+        self.width_is2 = Signal()
+        self.cols_is1 = Signal()                # cols_left == 1, and rows_left == 1: kept
+        self.rows_is1 = Signal()                # ready a clock ahead (rule 6)
+        self.status = Signal(_STATUS)
+        self.idle_clear = Signal()              # the idle timer's commands, from the states
+        self.idle_step = Signal()
+        self.idle_done = Signal()               # the idle timer ran out, a clock ahead
+        self.first = Signal()
+        self.checks = Signal(4)                 # the header's checks, each registered
+
+        self.crc_start = Signal()
+        self.crc_valid = Signal()
+        self.crc_data = Signal(8, reset_less=True)
+        m.d.comb += [crc16.start.eq(self.crc_start), crc16.valid.eq(self.crc_valid),
+                     crc16.data.eq(self.crc_data)]
+        m.d.sync += [self.crc_start.eq(0), self.crc_valid.eq(0)]
+
+        self.byte = Signal(UARTByte, reset_less=True)
+        self.byte_valid = Signal()
+        self.byte_is = Signal(len(SYNC), reset_less=True)
+        self.take = Signal()
+        self.value = Signal(8)                  # the next pixel's value
+        self.feed = Signal(8)
+        # Whether the fed byte is each byte of the sync word: for the oldest header byte,
+        # compared as the header shifts, so that the sync logic is a gate away from
+        # flip-flops.
+        self.head_is = Signal(len(SYNC))
+        self.feed_is = Signal(len(SYNC))
+
+    def goto(self, m, here, there):
+        """Move from the states ``here`` into ``there``."""
+        m.d.comb += [self.out_of[name].eq(1) for name in here] + [self.into[there].eq(1)]
