@@ -148,15 +148,10 @@ class GridSelection(wiring.Component):
             m.submodules[f"bank{b}"] = mem = self._bank(unsigned(self._word.size + 1))
             banks.append(mem)
         s = _Shared(self, banks, m)
-        self._take(m, s)
-        self._merge(m, s)
-        self._forward(m, s)
-        self._close_band(m, s)
-        self._emitter(m, s)
-        self._advance(m, s)
-        self._ports(m, s)
-        self._output(m, s)
-        self._emitter_word(m, s)
+        # Each part in a method of its own; they share only what `s` holds.
+        for part in (self._take, self._merge, self._forward, self._close_band, self._emitter,
+                     self._advance, self._ports, self._output, self._emitter_word):
+            part(m, s)
         return m
 
     def _take(self, m, s):

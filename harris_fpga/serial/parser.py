@@ -142,12 +142,9 @@ class FrameParser(wiring.Component):
             self.start.payload.width.eq(fields.width),
             self.start.payload.height.eq(fields.height),
         ]
-        self._idle_timer(m, s)
-        self._pixel_output(m, s)
-        self._feed(m, s)
-        self._find_header(m, s)
-        self._accept(m, s)
-        self._frame(m, s)
+        for part in (self._idle_timer, self._pixel_output, self._feed, self._find_header,
+                     self._accept, self._frame):
+            part(m, s)
         return m
 
     def _receive(self, m, s):
