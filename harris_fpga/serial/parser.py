@@ -419,7 +419,7 @@ class _Shared:
         self.status = Signal(_STATUS)
         self.idle_clear = Signal()              # the idle timer's commands, from the states
         self.idle_step = Signal()
-        self.idle_done = Signal()               # the idle timer ran out, a clock ahead
+        self.idle_done = Signal()               # idle == idle_cycles, a clock ahead
         self.first = Signal()
         self.checks = Signal(4)                 # the header's checks, each registered
 
