@@ -1,6 +1,6 @@
 """Elaboration and run-time parameters shared by the gateware, the model and the tools."""
 
-from dataclasses import dataclass, replace
+from dataclasses import asdict, dataclass, replace
 from fractions import Fraction
 from typing import ClassVar
 
@@ -117,6 +117,27 @@ class HarrisConfig:
             raise ValueError(f"budget must be an integer in [0, 65535], not {self.budget!r}")
         if self.budget and not self.budget_unit:
             raise ValueError("a budget needs budget_unit=True (the hardware that applies it)")
+
+    def to_json(self) -> dict:
+        """The configuration as a report records it, a dict of JSON values that
+        :meth:`from_json` turns back into it; k is the exact fraction string (``"13/256"``).
+        """
+        return asdict(self) | {"k": str(self.k)}
+
+    @classmethod
+    def from_json(cls, fields: dict) -> "HarrisConfig":
+        """The configuration :meth:`to_json` recorded as ``fields``.
+
+        Raises
+        ------
+        TypeError
+            If ``fields`` is not a dict of the parameters, or one has the wrong type.
+        ValueError
+            If a parameter is out of range.
+        """
+        if not isinstance(fields, dict):
+            raise TypeError(f"a configuration is a dict of its parameters, not {fields!r}")
+        return cls(**fields)
 
     def at(self, **run_time) -> "HarrisConfig":
         """The same hardware with other run-time parameters (``threshold``, ``budget``,

@@ -28,18 +28,16 @@ import shutil
 import signal
 import tempfile
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import asdict
 
 import numpy as np
 from PIL import Image, ImageDraw
 
 from . import widths as fx
-from .config import HarrisConfig
 from .model import refined_positions
 from .reference import TOLERANCE
 
 __all__ = ["OUTPUT_FILES", "CSV_HEADER", "LAST_FILE", "OutputDir", "OutputError",
-           "config_dict", "make_report", "agreement_dict", "overlay_image", "corners_csv",
+           "make_report", "agreement_dict", "overlay_image", "corners_csv",
            "corner_rows", "read_corners_csv", "write_outputs", "temporary_sibling",
            "written_so_far"]
 
@@ -55,18 +53,6 @@ _MARKER_RADIUS = 2
 
 #: Digits kept of the agreement figures in ``report.json``.
 _AGREEMENT_DIGITS = 4
-
-
-def config_dict(config):
-    """A JSON-ready dict of a configuration that ``HarrisConfig(**d)`` turns back into it.
-
-    k is written as the exact fraction string (``"13/256"``), which ``Fraction`` parses.
-    """
-    if not isinstance(config, HarrisConfig):
-        raise TypeError(f"config must be a HarrisConfig, not {config!r}")
-    d = asdict(config)
-    d["k"] = str(config.k)
-    return d
 
 
 def make_report(*, result, config, bit_exact, reference, wall_s, timings=None, files=None,
@@ -105,7 +91,7 @@ def make_report(*, result, config, bit_exact, reference, wall_s, timings=None, f
         width=int(width),
         height=int(height),
         backend=result.backend,
-        config=config_dict(config),
+        config=config.to_json(),
         cycles=int(result.cycles),
         pixels=result.pixels,
         cycles_per_pixel=float(result.cycles_per_pixel),

@@ -21,6 +21,7 @@ import sys
 import tempfile
 import time
 
+from ..cli_parser import OneLineParser
 from ..sim.model_cache import CacheError
 from .markdown import render
 from .run import machine, plan, run_bench, sequence_section
@@ -28,13 +29,6 @@ from .sequence import table as sequence_table
 from .throughput import DESIGN_WIDTHS
 
 _PROG = "python -m harris_fpga.bench"
-
-
-class _Parser(argparse.ArgumentParser):
-    """An argparse parser whose errors are a single line, not the usage block."""
-
-    def error(self, message):
-        self.exit(2, f"{self.prog}: error: {message}\n")
 
 
 def _frames(text):
@@ -55,7 +49,7 @@ def _frames(text):
 
 def build_parser():
     """The command line, documented in ``--help``."""
-    p = _Parser(prog=_PROG, description=(
+    p = OneLineParser(prog=_PROG, description=(
         "Measure the detector's performance figures in one run: throughput, board builds, "
         "comparisons, simulation speed and agreement. Writes DIR/bench.json and DIR/bench.md "
         "and prints the Markdown."))

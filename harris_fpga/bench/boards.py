@@ -9,13 +9,15 @@ ULX3S variant at its defaults and a few other configurations: hours of synthesis
 placement, so it runs only when asked for.
 """
 
-import argparse
 import importlib
 import json
 import subprocess
 import sys
 from pathlib import Path
 from typing import NamedTuple
+
+from ..cli_parser import OneLineParser
+from ..config import HarrisConfig
 
 __all__ = ["BOARDS", "REPORT_FIELDS", "RESOURCES", "VARIANTS", "Variant", "build_board",
            "build_variant", "load_reports", "log_cause", "measure_variants"]
@@ -27,8 +29,12 @@ BOARDS = {"icebreaker": "harris_fpga.boards.icebreaker", "ulx3s": "harris_fpga.b
 RESOURCES = ("luts", "ffs", "brams", "dsps")
 
 #: Fields a board report must have to be tabulated.
-REPORT_FIELDS = ("board", "device", "clock_mhz", "fmax_mhz", "timing_met", "max_width",
-                 "gaussian", *RESOURCES, "build_s")
+REPORT_FIELDS = ("board", "device", "clock_mhz", "fmax_mhz", "timing_met", "config", *RESOURCES,
+                 "build_s")
+
+#: The detector's parameters as a board report had them beside its other fields, before they
+#: went under ``config``: a build running while the benchmark changed writes them so.
+_FLAT_CONFIG = ("max_width", "gaussian", "k", "cell", "per_cell", "subpixel", "budget_unit")
 
 
 def build_board(name, out_dir, log, *, options=()):
@@ -63,10 +69,24 @@ def log_cause(log_path):
     return (errors or [line for line in lines if line] or ["no output"])[-1]
 
 
+def _nested(report):
+    """``report`` with its configuration under ``config``, as builds write it, also when it
+    was written with the parameters flat (those left out then at their defaults).
+    """
+    if "config" in report or "max_width" not in report:
+        return report
+    flat = {key: report[key] for key in _FLAT_CONFIG if key in report}
+    rest = {key: value for key, value in report.items() if key not in flat}
+    return rest | {"config": HarrisConfig(**flat).to_json()}
+
+
 def _read_report(path):
     try:
         report = json.loads(Path(path).read_text())
-    except (OSError, ValueError) as e:
+        if isinstance(report, dict):
+            report = _nested(report)
+            HarrisConfig.from_json(report.get("config", {}))
+    except (OSError, TypeError, ValueError) as e:
         return dict(board=Path(path).parent.name, error=f"cannot read {path}: {e}")
     missing = [f for f in REPORT_FIELDS if f not in report] if isinstance(report, dict) else ["all"]
     if missing:
@@ -106,7 +126,7 @@ VARIANTS = (
 def _sweep_seeds(board):
     """The seeds a matrix build sweeps: the board's own, all of them."""
     module = importlib.import_module(BOARDS[board])
-    return ",".join(map(str, module.DEFAULTS["seeds"]))
+    return ",".join(map(str, module.DEFAULTS.seeds))
 
 
 def build_variant(variant, out_dir, log, *, build=True):
@@ -151,9 +171,9 @@ def measure_variants(out_dir, log, *, build=True):
 def main(argv=None):
     """``python -m harris_fpga.bench.boards``: the variant matrix, its table on stdout."""
     from .markdown import variants_table
-    parser = argparse.ArgumentParser(prog="python -m harris_fpga.bench.boards",
-                                     description="Build the board variant matrix (hours) and "
-                                                 "print its table.")
+    parser = OneLineParser(prog="python -m harris_fpga.bench.boards",
+                           description="Build the board variant matrix (hours) and print its "
+                                       "table.")
     parser.add_argument("--out", required=True, metavar="DIR",
                         help="builds go to DIR/<n>/, the rows to DIR/variants.json")
     parser.add_argument("--check-only", action="store_true",

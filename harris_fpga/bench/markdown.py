@@ -76,7 +76,7 @@ def _throughput(bench):
 
 def _frame_rate_cells(board, rate):
     if not rate["fits"]:
-        return [f"lines over {board['max_width']} px"] * 2
+        return [f"lines over {board['config']['max_width']} px"] * 2
     blank = ("latency exceeds the blanking" if rate["latency_fits_blanking"] is False
              else _f(rate["fps_blanking"], 1))
     return [_f(rate["fps_zero_blanking"], 1), blank]
@@ -95,8 +95,8 @@ def _boards(bench, boards_dir):
              "Build (s)"],
             [[b["board"], b["device"], _f(b["clock_mhz"], 1), _f(b["fmax_mhz"], 1),
               "met" if b["timing_met"] else "**not met**", _placement(b), _registered(b),
-              b["max_width"],
-              _window(b["gaussian"]), *(_used(b, r) for r in RESOURCES),
+              b["config"]["max_width"],
+              _window(b["config"]["gaussian"]), *(_used(b, r) for r in RESOURCES),
               _f(b["build_s"])] for b in good]))
         paths = [[b["board"], f"{p['delay_ns']:.2f}", f"`{p['from']}`",
                   f"`{p['to']}` ({p['to_input']})", str(p["logic_levels"]),

@@ -75,7 +75,6 @@ def measure_pysim_rate(log, *, rows=BAND_ROWS, width=None, repeats=3):
         and ``photo_minutes`` (the whole photo at the front end's cycles per CPU second, one
         cycle a pixel).
     """
-    from ..outputs import config_dict
     from ..sim.pysim import run_pysim
 
     path = default_image_path()
@@ -105,7 +104,7 @@ def measure_pysim_rate(log, *, rows=BAND_ROWS, width=None, repeats=3):
                          cycles_per_s=result.cycles / wall,
                          cycles_per_cpu_s=result.cycles / cpu,
                          bit_exact=bool(np.array_equal(result.corners, expected[name])),
-                         config=config_dict(designs[name]))
+                         config=designs[name].to_json())
     rate = out["front_end"]["cycles_per_cpu_s"]
     out["front_end_slowdown"] = out["plain"]["cycles_per_cpu_s"] / rate
     out["photo_minutes"] = gray.size / rate / 60

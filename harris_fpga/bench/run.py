@@ -12,7 +12,6 @@ from pathlib import Path
 
 from ..boards import board_fabric
 from ..config import HarrisConfig
-from ..outputs import config_dict
 from ..video_modes import MODES
 from .agreement import photo_agreement
 from .boards import BOARDS, build_board, load_reports, measure_variants
@@ -160,15 +159,12 @@ def _board_frame_rates(board, log):
     front-end units and the fabric's latencies, so each video mode that fits is simulated on
     the configuration the board was built with, on the board's fabric.
     """
-    config = HarrisConfig(max_width=board["max_width"], gaussian=board["gaussian"],
-                          cell=board.get("cell"), per_cell=board.get("per_cell", 1),
-                          subpixel=board.get("subpixel", False),
-                          budget_unit=board.get("budget_unit", False))
+    config = HarrisConfig.from_json(board["config"])
     sizes = [size for size in VIDEO_MODES if size[0] <= config.max_width]
     log(f"boards: {board['board']}'s design on {len(sizes)} video mode(s)")
     cycles = measure_throughput(sizes, [0.0], cache_dirs={}, log=log, config=config,
                                 fabric=board_fabric(board["board"])) if sizes else []
-    return frame_rates(board["fmax_mhz"], board["max_width"], cycles)
+    return frame_rates(board["fmax_mhz"], config.max_width, cycles)
 
 
 def _comparison(throughput, boards):
@@ -214,7 +210,7 @@ def run_bench(out_dir, plan, log):
                               pysim_size=plan.pysim_frame, repeats=plan.repeats,
                               pysim_repeats=plan.pysim_repeats, cache_dir=fresh, log=log)
         speed["verilator_compile_s"] = compile_s
-        speed["config"] = config_dict(speed_config)
+        speed["config"] = speed_config.to_json()
         result["speed"] = speed
         result["throughput"] = measure_throughput(plan.frames, STALLS, cache_dirs=cache_dirs,
                                                   log=log)

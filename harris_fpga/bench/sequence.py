@@ -21,7 +21,6 @@ from PIL import Image
 from ..config import FRONT_END
 from ..image import default_image_path, load_gray
 from ..model import STAGES, harris_frames, primed_threshold
-from ..outputs import config_dict
 from ..sim.sequence import simulate_sequence
 from ..sim.verilator import compile_model, model_is_cached
 from ..video_modes import MODES
@@ -111,7 +110,7 @@ def measure_sequence(log, *, frames=FRAMES, mode=MODE, size=None, config=FRONT_E
     width, height = size or (mode.width, mode.height)
     config = replace(config, max_width=width)
     out = dict(mode=mode.name, mode_total=[mode.h_total, mode.v_total], frame=[width, height],
-               frames=frames, config=config_dict(config), load_average=os.getloadavg()[0])
+               frames=frames, config=config.to_json(), load_average=os.getloadavg()[0])
     cached = model_is_cached(config, cache_dir)
     log(f"sequence: {'cached' if cached else 'compiling'} the Verilator model "
         f"(max width {width})")

@@ -25,17 +25,18 @@ from amaranth.build import Platform
 from amaranth.hdl import Elaboratable, UnusedElaboratable
 
 from ..config import HarrisConfig
+from ..config_args import HARDWARE_OPTIONS, ConfigError, from_args, given_options
 from ..outputs import temporary_sibling
 from .estimate import Needs, shortfall_text
-from .fit import FIT_OPTIONS, Fitter
+from .fit import Fitter
 from .netlist import read_netlist, unregistered_dsps
-from .options import board_parser
+from .options import BoardDefaults, board_parser
 from .report import DSP_TIMING, format_summary, parse_nextpnr, uart_figures
 from .steps import run_plan
 from .toolchain import use_yowasp_where_missing
 
-__all__ = ["BoardTop", "build_board", "board_main", "detector_config", "fit_options",
-           "platform_family"]
+__all__ = ["BoardDefaults", "BoardTop", "build_board", "board_main", "detector_config",
+           "fit_options", "platform_family"]
 
 #: What a board's ``make_top`` returns: the platform, the top-level, the detector's
 #: configuration and the clock the PLL really makes, in Hz.
@@ -169,13 +170,7 @@ def build_board(platform: Platform, top: Elaboratable, *, board: str, out_dir: s
         # combinationally, part of a path runs where nextpnr does not time it.
         timing_met=(results["fmax_mhz"] is not None and results["fmax_mhz"] >= clock_hz / 1e6
                     and not unregistered),
-        max_width=config.max_width,
-        gaussian=config.gaussian,
-        k=str(config.k),
-        cell=config.cell,
-        per_cell=config.per_cell,
-        subpixel=config.subpixel,
-        budget_unit=config.budget_unit,
+        config=config.to_json(),
         baud=baud,
         luts=results["luts"], ffs=results["ffs"], brams=results["brams"], dsps=results["dsps"],
         clocks=results["clocks"],
@@ -200,10 +195,8 @@ def build_board(platform: Platform, top: Elaboratable, *, board: str, out_dir: s
 
 
 def detector_config(args: argparse.Namespace) -> HarrisConfig:
-    """The detector configuration a board command line asks for."""
-    return HarrisConfig(max_width=args.max_width, gaussian=args.gaussian,
-                        cell=args.cell or None, per_cell=args.per_cell, subpixel=args.subpixel,
-                        budget_unit=args.budget_unit)
+    """The detector configuration of a board command line, every option filled in."""
+    return HarrisConfig(**{name: getattr(args, name) for name in HARDWARE_OPTIONS})
 
 
 def _collect_unused():
@@ -250,8 +243,8 @@ def fit_options(fitter: Fitter, given: set, base: str, log: Callable[[str], None
 
 
 def board_main(*, board: str, make_top: Callable[[argparse.Namespace], BoardTop],
-               defaults: dict, synth_opts: Sequence[str] = (), pnr_opts: Sequence[str] = (),
-               variants: Iterable[str] | None = None, default_variant: str | None = None,
+               defaults: BoardDefaults, synth_opts: Sequence[str] = (),
+               pnr_opts: Sequence[str] = (), variants: Iterable[str] | None = None,
                argv: list[str] | None = None) -> int:
     """The command line of a board file.
 
@@ -266,18 +259,15 @@ def board_main(*, board: str, make_top: Callable[[argparse.Namespace], BoardTop]
     make_top : callable
         ``make_top(args) -> (platform, top, config, clock_hz)`` from the parsed arguments;
         ``clock_hz`` is the clock the PLL really makes.
-    defaults : dict
-        Default ``max_width``, ``gaussian``, ``clock_mhz``, ``baud`` and ``seeds``, and the
-        front-end units (``cell``, 0 for none, ``per_cell``, ``subpixel``, ``budget_unit``):
-        the default variant's, where they fit.
+    defaults : BoardDefaults
+        The detector, clock, UART rate, seeds and variant built without options: the
+        default variant's, the detector where it fits.
     synth_opts : sequence of str
         Default extra synthesis options.
     pnr_opts : sequence of str
         Default extra nextpnr options.
     variants : iterable of str or None
-        Variant names; adds ``--variant``.
-    default_variant : str or None
-        The variant built when ``--variant`` is not given.
+        Variant names; adds ``--variant`` (default ``defaults.variant``).
     argv : list[str] or None
 
     Returns
@@ -288,17 +278,20 @@ def board_main(*, board: str, make_top: Callable[[argparse.Namespace], BoardTop]
         cannot fit the device.
     """
     parser = board_parser(board=board, defaults=defaults, synth_opts=synth_opts,
-                          pnr_opts=pnr_opts, variants=variants, default_variant=default_variant)
+                          pnr_opts=pnr_opts, variants=variants)
     args = parser.parse_args(argv)
     if args.out is None and not args.estimate:
         parser.error("the following arguments are required: --out")
-    given = {key for key in FIT_OPTIONS if getattr(args, key) is not None}
-    for key in FIT_OPTIONS:
-        if key not in given:
-            setattr(args, key, defaults[key])
+    given = given_options(args)
+    try:
+        config = from_args(args, defaults.config)
+    except ConfigError as e:
+        parser.error(str(e))
+    args = argparse.Namespace(**vars(args)
+                              | {name: getattr(config, name) for name in HARDWARE_OPTIONS})
     try:
         fitter = Fitter(make_top, args, synth_opts=args.synth_opts.split())
-        options = fit_options(fitter, given, default_variant if variants else "board")
+        options = fit_options(fitter, given, defaults.variant if variants else "board")
         estimate = fitter.needs(options)
     except ValueError as e:
         _collect_unused()

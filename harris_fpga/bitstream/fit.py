@@ -12,29 +12,20 @@ options that would.
 import argparse
 from collections.abc import Callable
 
+from ..config_args import HARDWARE_OPTIONS, option_text
 from .estimate import DEVICES, Needs, listed, needs, shortfall_text, shortfalls
 
-__all__ = ["FIT_OPTIONS", "WIDTHS", "Fitter", "option_text"]
+__all__ = ["FIT_OPTIONS", "WIDTHS", "Fitter"]
 
 #: The detector options a fit may change, by their ``argparse`` names.
-FIT_OPTIONS = ("max_width", "gaussian", "cell", "per_cell", "subpixel", "budget_unit")
+FIT_OPTIONS = HARDWARE_OPTIONS
 
 #: Line lengths tried below the one asked for: the common video widths.
 WIDTHS = (3840, 2560, 1920, 1280, 1024, 800, 640, 320)
 
 #: What is given up after corners per cell and line length, in turn: the 5×5 window, the
 #: sub-pixel unit, the budget unit, the grid selection.
-_UNITS = (("gaussian", 3), ("subpixel", False), ("budget_unit", False), ("cell", 0))
-
-
-def option_text(key, value):
-    """``key=value`` as the board's command line says it: ``--max-width 1280``,
-    ``--no-subpixel``.
-    """
-    flag = "--" + key.replace("_", "-")
-    if isinstance(value, bool):
-        return flag if value else f"--no-{flag[2:]}"
-    return f"{flag} {value}"
+_UNITS = (("gaussian", 3), ("subpixel", False), ("budget_unit", False), ("cell", None))
 
 
 def _changes(options, base):

@@ -1,21 +1,55 @@
-"""The command line a board file shares with every other: its options and how they are read.
+"""The command line a board file shares with every other: its defaults, its options and how
+they are read.
 
-The detector's options (:data:`~.fit.FIT_OPTIONS`) default to None, so that the build can
-tell the options given, which it keeps, from those left out, which it fits to the device.
+The detector's options are :func:`~harris_fpga.config_args.add_config_arguments`'s, as on the
+other command lines. Left out, they are not in the parsed namespace, so that the build can tell
+the options given, which it keeps, from those left out, which it fits to the device.
 """
 
 import argparse
 import os
 from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
 
-__all__ = ["BoardParser", "board_parser", "seed_list", "seed_range", "cores"]
+from ..cli_parser import OneLineParser
+from ..config import HarrisConfig
+from ..config_args import HARDWARE_OPTIONS, add_config_arguments
+
+__all__ = ["BoardDefaults", "board_parser", "seed_list", "seed_range", "cores"]
 
 
-class BoardParser(argparse.ArgumentParser):
-    """An argument parser whose errors are one line on stderr, exit code 2."""
+@dataclass(frozen=True)
+class BoardDefaults:
+    """What a board builds without options.
 
-    def error(self, message):
-        self.exit(2, f"{self.prog}: error: {message}\n")
+    Parameters
+    ----------
+    config : HarrisConfig
+        The detector: its hardware parameters (:data:`~harris_fpga.config_args.HARDWARE_OPTIONS`)
+        where they fit the device.
+    clock_mhz : float
+        The core clock asked of the PLL.
+    baud : int
+        The UART rate.
+    seeds : tuple of int
+        nextpnr's placement seeds, tried in turn.
+    variant : str or None
+        The FPGA variant built without ``--variant``, on a board that has variants.
+    """
+
+    config: HarrisConfig
+    clock_mhz: float
+    baud: int
+    seeds: tuple[int, ...]
+    variant: str | None = None
+
+    def options(self) -> dict:
+        """The defaults as the board's parsed command line holds them, which its ``make_top``
+        takes.
+        """
+        return ({name: getattr(self.config, name) for name in HARDWARE_OPTIONS}
+                | dict(clock_mhz=self.clock_mhz, baud=self.baud, seeds=self.seeds,
+                       variant=self.variant))
 
 
 def seed_list(text):
@@ -64,47 +98,33 @@ def cores():
         return os.cpu_count() or 1
 
 
-def board_parser(*, board: str, defaults: dict, synth_opts: Sequence[str] = (),
-                 pnr_opts: Sequence[str] = (), variants: Iterable[str] | None = None,
-                 default_variant: str | None = None) -> BoardParser:
+def board_parser(*, board: str, defaults: BoardDefaults, synth_opts: Sequence[str] = (),
+                 pnr_opts: Sequence[str] = (),
+                 variants: Iterable[str] | None = None) -> OneLineParser:
     """The parser of board ``board``'s command line (see :func:`~harris_fpga.bitstream.board_main`
     for the parameters).
     """
-    parser = BoardParser(prog=f"boards/{board}.py",
-                         description=f"Build the Harris detector bitstream for {board}.")
+    parser = OneLineParser(prog=f"boards/{board}.py",
+                           description=f"Build the Harris detector bitstream for {board}.")
     parser.add_argument("--out", help="output directory (required unless --estimate)")
     if variants:
-        parser.add_argument("--variant", choices=list(variants), default=default_variant,
+        parser.add_argument("--variant", choices=list(variants), default=defaults.variant,
                             help="FPGA variant (default %(default)s)")
-    fitted = " where it fits the device, else the largest that does"
-
-    def detector(flag, help, **kwargs):
-        key = flag[2:].replace("-", "_")
-        shown = defaults[key]
-        if isinstance(shown, bool):
-            shown = flag if shown else f"--no-{flag[2:]}"
-        parser.add_argument(flag, default=None, help=f"{help} (default {shown}{fitted})",
-                            **kwargs)
-
-    detector("--max-width", "longest line the detector holds", type=int)
-    detector("--gaussian", "Gaussian window", type=int, choices=(3, 5))
-    detector("--cell", "grid selection cell side in pixels, 0 for none", type=int)
-    detector("--per-cell", "corners each cell keeps", type=int)
-    detector("--subpixel", "build the sub-pixel unit", action=argparse.BooleanOptionalAction)
-    detector("--budget-unit", "build the corner budget", action=argparse.BooleanOptionalAction)
-    parser.add_argument("--clock-mhz", type=float, default=defaults["clock_mhz"],
+    add_config_arguments(parser, defaults.config, HARDWARE_OPTIONS,
+                         suffix=" where it fits the device, else the largest that does")
+    parser.add_argument("--clock-mhz", type=float, default=defaults.clock_mhz,
                         help="core clock made by the PLL (default %(default)s)")
-    parser.add_argument("--baud", type=int, default=defaults["baud"],
+    parser.add_argument("--baud", type=int, default=defaults.baud,
                         help="UART rate (default %(default)s)")
     parser.add_argument("--synth-opts", default=" ".join(synth_opts),
                         help="extra Yosys synth options (default %(default)r)")
     parser.add_argument("--pnr-opts", default=" ".join(pnr_opts),
                         help="extra nextpnr options (default %(default)r)")
     placement = parser.add_mutually_exclusive_group()
-    placement.add_argument("--seeds", type=seed_list, default=defaults["seeds"],
+    placement.add_argument("--seeds", type=seed_list, default=defaults.seeds,
                            help="nextpnr placement seeds, comma-separated, tried in turn until "
                                 "one meets timing (default "
-                                f"{','.join(map(str, defaults['seeds']))})")
+                                f"{','.join(map(str, defaults.seeds))})")
     placement.add_argument("--sweep", type=seed_range, metavar="SEEDS",
                            help="place the one netlist with every seed of SEEDS (1-8, 1-4,9), "
                                 "in parallel, print each one's fmax and critical path and keep "

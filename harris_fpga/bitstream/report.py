@@ -241,13 +241,14 @@ def _placement_line(placements):
 
 def format_summary(report):
     """One screen of text from a board's report dict."""
+    config = report["config"]
     lines = [
-        f"{report['board']} ({report['device']}): max_width {report['max_width']}, "
-        f"gaussian {report['gaussian']}, UART {report['baud']} baud",
+        f"{report['board']} ({report['device']}): max_width {config['max_width']}, "
+        f"gaussian {config['gaussian']}, UART {report['baud']} baud",
         f"  front end: " + (", ".join(
-            ([f"{report['cell']} px cells of {report['per_cell']}"] if report.get("cell") else [])
-            + (["sub-pixel"] if report.get("subpixel") else [])
-            + (["budget"] if report.get("budget_unit") else [])) or "every local maximum"),
+            ([f"{config['cell']} px cells of {config['per_cell']}"] if config["cell"] else [])
+            + (["sub-pixel"] if config["subpixel"] else [])
+            + (["budget"] if config["budget_unit"] else [])) or "every local maximum"),
         f"  clock   {report['clock_mhz']:.2f} MHz target, {report['fmax_mhz']:.2f} MHz reached "
         f"-> timing {'met' if report['timing_met'] else 'FAILED'}",
         _path_line(report.get("critical_path")),

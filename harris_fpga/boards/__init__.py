@@ -16,9 +16,7 @@ def board_args(name, **overrides):
     takes them, with ``overrides``.
     """
     module = importlib.import_module(f"{__name__}.{name}")
-    return argparse.Namespace(**(module.DEFAULTS
-                                 | {"variant": getattr(module, "DEFAULT_VARIANT", None)}
-                                 | overrides))
+    return argparse.Namespace(**module.DEFAULTS.options() | overrides)
 
 
 def board_design(name):

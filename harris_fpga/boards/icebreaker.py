@@ -16,7 +16,7 @@ from amaranth.lib import io
 from amaranth_boards.icebreaker import ICEBreakerPlatform
 
 from ..config import HarrisConfig
-from ..bitstream import BoardTop, board_main, detector_config
+from ..bitstream import BoardDefaults, BoardTop, board_main, detector_config
 from ..bitstream.clocks import ice40_pll, pll_domain
 from ..serial.top import SerialDetector
 from .fabrics import ICE40_UP5K
@@ -34,8 +34,9 @@ from .fabrics import ICE40_UP5K
 #: (10 such squares) does not fit, and neither do the grid selection, the budget unit and the
 #: sub-pixel unit (``--cell 32``, ``--budget-unit``, ``--subpixel``), whose memories need block
 #: RAM: the sub-pixel unit's six lines of scores alone would take 48.
-DEFAULTS = dict(max_width=1024, gaussian=3, clock_mhz=48.0, baud=3_000_000,
-                seeds=(3, 4, 8, 5, 1, 2), cell=0, per_cell=1, subpixel=False, budget_unit=False)
+DEFAULTS = BoardDefaults(config=HarrisConfig(max_width=1024, gaussian=3, cell=None, per_cell=1,
+                                             subpixel=False, budget_unit=False),
+                         clock_mhz=48.0, baud=3_000_000, seeds=(3, 4, 8, 5, 1, 2))
 
 #: How the UP5K builds the detector: its 8 DSP blocks, the rest of the squares from logic.
 FABRIC = ICE40_UP5K

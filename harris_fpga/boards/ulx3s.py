@@ -17,7 +17,7 @@ from amaranth_boards.ulx3s import (ULX3S_12F_Platform, ULX3S_25F_Platform, ULX3S
                                    ULX3S_85F_Platform)
 
 from ..config import HarrisConfig
-from ..bitstream import BoardTop, board_main, detector_config
+from ..bitstream import BoardDefaults, BoardTop, board_main, detector_config
 from ..bitstream.clocks import ecp5_pll, pll_domain
 from ..serial.top import SerialDetector
 from .fabrics import ECP5
@@ -38,8 +38,10 @@ DEFAULT_VARIANT = "85F"
 #: placement seed 1, at 151.35 MHz; seeds 2 and 3 reach 143.27 and 144.93 (docs/timing.md).
 #: They are the 85F's: a variant they do not fit builds the largest configuration that does
 #: (:mod:`harris_fpga.bitstream.fit`).
-DEFAULTS = dict(max_width=1920, gaussian=5, clock_mhz=150.0, baud=3_000_000, seeds=(1, 3, 2),
-                cell=32, per_cell=8, subpixel=True, budget_unit=True)
+DEFAULTS = BoardDefaults(config=HarrisConfig(max_width=1920, gaussian=5, cell=32, per_cell=8,
+                                             subpixel=True, budget_unit=True),
+                         clock_mhz=150.0, baud=3_000_000, seeds=(1, 3, 2),
+                         variant=DEFAULT_VARIANT)
 
 #: How the ECP5 builds the detector: its own blocks and the registers 150 MHz needs.
 FABRIC = ECP5
@@ -117,8 +119,7 @@ def make_top(args: argparse.Namespace) -> BoardTop:
 def main(argv: list[str] | None = None) -> int:
     """``python boards/ulx3s.py``: build, report and optionally program; the exit status."""
     return board_main(board="ulx3s", make_top=make_top, defaults=DEFAULTS,
-                      synth_opts=SYNTH_OPTS, variants=VARIANTS,
-                      default_variant=DEFAULT_VARIANT, argv=argv)
+                      synth_opts=SYNTH_OPTS, variants=VARIANTS, argv=argv)
 
 
 if __name__ == "__main__":

@@ -16,24 +16,25 @@ The defaults are those of :data:`harris_fpga.config.FRONT_END`, as for ``python 
 harris_fpga.sim``; with ``--sim``, the simulated board has its units, as the ULX3S build does.
 """
 
-import argparse
 import io
 import json
 import math
 import sys
 import time
+from dataclasses import replace
 
 import numpy as np
 import serial
 from tqdm import tqdm
 
 from ..cli_signals import CUT_SHORT, cut_short
-from ..config import FRONT_END, HarrisConfig
+from ..cli_parser import OneLineParser
+from ..config import FRONT_END, RUN_TIME
+from ..config_args import add_config_arguments, from_args
 from ..image import ImageError, load_gray
 from ..model import harris_frames, primed_threshold
-from ..outputs import (OutputDir, OutputError, config_dict, corners_csv, overlay_image,
-                       written_so_far)
-from .protocol import MAX_BUDGET, MAX_THRESHOLD, BoardFault, encode_frame, pixel_crc
+from ..outputs import OutputDir, OutputError, corners_csv, overlay_image, written_so_far
+from .protocol import BoardFault, encode_frame, pixel_crc
 from .serial_host import LinkTimeout, SerialLink
 
 #: Files written into the output directory.
@@ -52,31 +53,18 @@ MIN_BAUD, MAX_BAUD = 300, 12_000_000
 SIM_CYCLES_PER_S = 3000
 
 
-class _Parser(argparse.ArgumentParser):
-    """Errors are one line on stderr and exit code 2."""
-
-    def error(self, message):
-        self.exit(2, f"{self.prog}: error: {message}\n")
-
-
 def _arguments():
-    parser = _Parser(prog="python -m harris_fpga.link",
-                     description="Send an image to the Harris detector over a UART (a board's, "
-                                 "or a simulated one) and save the corners it returns.")
+    parser = OneLineParser(prog="python -m harris_fpga.link",
+                           description="Send an image to the Harris detector over a UART (a "
+                                       "board's, or a simulated one) and save the corners it "
+                                       "returns.")
     where = parser.add_mutually_exclusive_group(required=True)
     where.add_argument("--port", help="serial port of the board, e.g. /dev/ttyUSB1")
     where.add_argument("--sim", action="store_true",
                        help="simulate the board top, UART included, in Amaranth's simulator")
     parser.add_argument("image", metavar="IMAGE", help="image file (any format Pillow reads)")
     parser.add_argument("--out", required=True, metavar="DIR", help="output directory")
-    parser.add_argument("--threshold", type=int, default=0,
-                        help="corner threshold in score units; with a budget, where the budget "
-                             "starts (default 0)")
-    parser.add_argument("--budget", type=int, default=FRONT_END.budget,
-                        help="corners wanted per frame, on a board with the budget unit; 0 "
-                             "keeps --threshold (default %(default)s)")
-    parser.add_argument("--all-maxima", action="store_true",
-                        help="every local maximum above the threshold, not the grid selection")
+    add_config_arguments(parser, FRONT_END, RUN_TIME)
     parser.add_argument("--frames", type=int, default=1,
                         help=f"send the image this many times, 1..{MAX_FRAMES}, to measure the "
                              f"frame rate (default 1)")
@@ -85,15 +73,8 @@ def _arguments():
                              f"%(default)s)")
     parser.add_argument("--timeout", type=float, default=5.0,
                         help="seconds of silence from the board before giving up (default 5)")
-    parser.add_argument("--gaussian", type=int, choices=(3, 5), default=HarrisConfig.gaussian,
-                        help=f"with --sim: Gaussian window (default {HarrisConfig.gaussian})")
-    parser.add_argument("--max-width", type=int,
-                        help="with --sim: longest line the design holds (default: the image's)")
-    parser.add_argument("--cell", type=int, default=FRONT_END.cell,
-                        help="with --sim: grid cell side in pixels, 0 for no grid selection "
-                             "(default %(default)s)")
-    parser.add_argument("--per-cell", type=int, default=FRONT_END.per_cell,
-                        help="with --sim: corners each cell keeps (default %(default)s)")
+    add_config_arguments(parser, FRONT_END, ("gaussian", "max_width", "cell", "per_cell"),
+                         shown={"max_width": "the image's width"}, prefix="with --sim: ")
     return parser
 
 
@@ -102,10 +83,12 @@ def _fail(parser, message, code=2):
     return code
 
 
-def _frames(args, gray, design):
-    """The run-time parameters of every frame sent (see the module's docstring)."""
-    budget = args.budget if design.budget_unit else 0
-    first = design.at(threshold=args.threshold, budget=budget, all_maxima=args.all_maxima)
+def _frames(args, asked, gray, design):
+    """The run-time parameters of every frame sent (see the module's docstring): those
+    ``asked`` on the hardware ``design``, the budget only where it has the unit.
+    """
+    budget = asked.budget if design.budget_unit else 0
+    first = design.at(threshold=asked.threshold, budget=budget, all_maxima=asked.all_maxima)
     primed = first.at(threshold=primed_threshold(gray, first), budget=0)
     return [primed] + [first] * (args.frames - 1)
 
@@ -114,16 +97,14 @@ def _encode(gray, config):
     return encode_frame(gray, config.threshold, config.budget, config.all_maxima)
 
 
-def _run_sim(args, gray):
+def _run_sim(args, asked, gray):
     from .simlink import SIM_BAUD, SIM_CLK_FREQ, SimulatedLink   # Amaranth only for --sim
     cycles_per_byte = 10 * SIM_CLK_FREQ // SIM_BAUD              # 8N1 at two cycles per bit
     _height, width = gray.shape
-    design = HarrisConfig(max_width=args.max_width or width, gaussian=args.gaussian,
-                          cell=args.cell or None, per_cell=args.per_cell,
-                          subpixel=FRONT_END.subpixel, budget_unit=FRONT_END.budget_unit)
+    design = asked.hardware
     if width > design.max_width:
         raise ValueError(f"the image is {width} pixels wide; the design holds {design.max_width}")
-    configs = _frames(args, gray, design)
+    configs = _frames(args, asked, gray, design)
     link = SimulatedLink(design)
     frame_bytes = [_encode(gray, c) for c in configs]
     total = sum(map(len, frame_bytes))
@@ -170,7 +151,7 @@ class _progress:
             self._bar.close()
 
 
-def _run_serial(args, gray):
+def _run_serial(args, asked, gray):
     _height, width = gray.shape
     with SerialLink(args.port, baud=args.baud, timeout=args.timeout) as link:
         # A 2×2 frame first: its start record says what the bitstream holds.
@@ -181,7 +162,7 @@ def _run_serial(args, gray):
         if width > board.max_width:
             raise ValueError(f"the image is {width} pixels wide; the board holds "
                              f"{board.max_width}")
-        configs = _frames(args, gray, board)
+        configs = _frames(args, asked, gray, board)
         frames, seconds, received = [], 0.0, 0
         for config in configs:
             frame, elapsed, count = link.exchange(_encode(gray, config))
@@ -213,16 +194,6 @@ def _main(parser, args, out):
         return _fail(parser, f"--frames must be in 1..{MAX_FRAMES}, not {args.frames}")
     if not MIN_BAUD <= args.baud <= MAX_BAUD:
         return _fail(parser, f"--baud must be in {MIN_BAUD}..{MAX_BAUD}, not {args.baud}")
-    if not 0 <= args.threshold <= MAX_THRESHOLD:
-        return _fail(parser, f"--threshold must be in 0..{MAX_THRESHOLD}, not {args.threshold}")
-    if not 0 <= args.budget <= MAX_BUDGET:
-        return _fail(parser, f"--budget must be in 0..{MAX_BUDGET}, not {args.budget}")
-    if args.cell != 0 and not 2 <= args.cell <= 4096:
-        return _fail(parser, f"--cell must be 0 or in 2..4096, not {args.cell}")
-    if not 1 <= args.per_cell <= 16:
-        return _fail(parser, f"--per-cell must be in 1..16, not {args.per_cell}")
-    if args.max_width is not None and not 2 <= args.max_width <= 0xFFFF:
-        return _fail(parser, f"--max-width must be in 2..65535, not {args.max_width}")
     if not (math.isfinite(args.timeout) and args.timeout > 0):
         return _fail(parser, f"--timeout must be a positive number of seconds, not {args.timeout}")
     try:
@@ -237,10 +208,11 @@ def _main(parser, args, out):
     if width > 0xFFFF or height > 0xFFFF:
         return _fail(parser, f"{args.image}: {width}×{height} is larger than a frame can be")
     try:
+        asked = from_args(args, replace(FRONT_END, max_width=width))
         if args.sim:
-            frames, configs, seconds, details = _run_sim(args, gray)
+            frames, configs, seconds, details = _run_sim(args, asked, gray)
         else:
-            frames, configs, seconds, details = _run_serial(args, gray)
+            frames, configs, seconds, details = _run_serial(args, asked, gray)
     except ValueError as e:
         return _fail(parser, str(e))
     except serial.SerialException as e:
@@ -268,7 +240,7 @@ def _main(parser, args, out):
                     for f, m in zip(frames, model))
     report = dict(
         width=width, height=height,
-        config=config_dict(sent[-1]),
+        config=sent[-1].to_json(),
         corners=int(len(corners)),
         thresholds=[int(f.threshold) for f in frames],
         frames=len(frames),

@@ -23,10 +23,13 @@ import socket
 import sys
 import threading
 import time
+from dataclasses import replace
 
 from ..cli_signals import CUT_SHORT, cut_short
 from .. import widths as fx
-from ..config import FRONT_END, MAX_PER_CELL, HarrisConfig
+from ..cli_parser import OneLineParser, int_in
+from ..config import FRONT_END, HarrisConfig
+from ..config_args import ConfigError, add_config_arguments, from_args
 from ..dashboard import (VIEWERS, Dashboard, display_available, display_scales,
                          viewer_executable)
 from ..image import ImageError, default_image_path, load_gray
@@ -47,26 +50,6 @@ class _UsageError(Exception):
     """Bad input found after parsing; the message is the one line the user sees."""
 
 
-class _Parser(argparse.ArgumentParser):
-    """An argparse parser whose errors are a single line, not the usage block."""
-
-    def error(self, message):
-        self.exit(2, f"{self.prog}: error: {message}\n")
-
-
-def _int_in(lo, hi=None):
-    def parse(text):
-        try:
-            value = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
-        if value < lo or (hi is not None and value > hi):
-            bound = f"at least {lo}" if hi is None else f"in {lo}..{hi}"
-            raise argparse.ArgumentTypeError(f"must be {bound}, not {value}")
-        return value
-    return parse
-
-
 def _number(accept, bound):
     """A float option that ``accept(value)`` (NaN never passes) must hold for."""
     def parse(text):
@@ -80,13 +63,6 @@ def _number(accept, bound):
     return parse
 
 
-def _cell(text):
-    value = _int_in(0, 4096)(text)
-    if value == 1:
-        raise argparse.ArgumentTypeError("must be 0 (no grid) or in 2..4096, not 1")
-    return value
-
-
 _stall = _number(lambda p: 0 <= p <= MAX_STALL,
                  f"in [0, {MAX_STALL}] (beyond, nearly every cycle stalls)")
 _seconds = _number(lambda s: s >= 0, "at least 0")
@@ -94,7 +70,7 @@ _seconds = _number(lambda s: s >= 0, "at least 0")
 
 def build_parser():
     """The command line, documented in ``--help``."""
-    p = _Parser(
+    p = OneLineParser(
         prog=PROG,
         description="Stream an image through the cycle-accurate Harris detector, watch every "
                     "stage in a live rerun dashboard, check it bit for bit against the golden "
@@ -113,37 +89,20 @@ def build_parser():
                         "URL; none (default: spawn when a display and the viewer are "
                         "available, else none)")
     p.add_argument("--save-rrd", metavar="FILE", help="also save the recording (view: rerun FILE)")
-    p.add_argument("--budget", type=_int_in(0, 2 ** 16 - 1), metavar="N",
-                   help=f"corners wanted: the threshold is the one the hardware's budget picks "
-                        f"after one look at the image, computed by the golden model (default: "
-                        f"{FRONT_END.budget}; 0 keeps --threshold fixed)")
-    p.add_argument("--threshold", type=_int_in(0, 2 ** 31 - 1), metavar="N",
-                   help="corner threshold in score units, score > N (default 0); given "
-                        "without --budget it is fixed and the budget is off, with --budget "
-                        "it is where the budget's look at the image starts")
-    p.add_argument("--cell", type=_cell, default=FRONT_END.cell, metavar="PX",
-                   help="side of the grid's cells, 2..4096, 0 for no grid "
-                        "(default: %(default)s)")
-    p.add_argument("--per-cell", type=_int_in(1, MAX_PER_CELL), metavar="K",
-                   help=f"corners each cell keeps (default: {FRONT_END.per_cell})")
-    p.add_argument("--all-maxima", action="store_true",
-                   help="every local maximum above the threshold, in raster order, instead "
-                        "of the grid's selection (the grid is still built)")
-    p.add_argument("--gaussian", type=int, choices=(3, 5), default=HarrisConfig.gaussian,
-                   help="Gaussian window size (default: %(default)s)")
-    p.add_argument("--max-width", type=_int_in(2, HarrisConfig.MAX_SIZE), metavar="N",
-                   help="elaborate line buffers for N pixels (default: the image's width)")
+    add_config_arguments(p, FRONT_END, ("budget", "threshold", "cell", "per_cell",
+                                        "all_maxima", "gaussian", "max_width"),
+                         shown={"max_width": "the image's width"})
     p.add_argument("--stall", type=_stall, default=0.0, metavar="P",
                    help=f"per-cycle probability (at most {MAX_STALL}) of an input bubble and "
                         f"of output back-pressure")
-    p.add_argument("--seed", type=_int_in(0, MAX_SEED), default=0, metavar="S",
+    p.add_argument("--seed", type=int_in(0, MAX_SEED), default=0, metavar="S",
                    help="seed of the --stall pattern, 0..2**64-1 (default: %(default)s)")
     p.add_argument("--vcd", metavar="FILE", help="write a VCD waveform (pysim only)")
     p.add_argument("--out", metavar="DIR", default="out",
                    help="output directory, replaced whole by the run (default: %(default)s)")
-    p.add_argument("--web-port", type=_int_in(1, 65535), default=9090, metavar="PORT",
+    p.add_argument("--web-port", type=int_in(1, 65535), default=9090, metavar="PORT",
                    help="web viewer HTTP port (default: %(default)s)")
-    p.add_argument("--grpc-port", type=_int_in(1, 65535), default=9876, metavar="PORT",
+    p.add_argument("--grpc-port", type=int_in(1, 65535), default=9876, metavar="PORT",
                    help="port of the rerun data server the viewer reads (default: %(default)s)")
     p.add_argument("--serve-seconds", type=_seconds, metavar="S",
                    help="with --viewer web, stop serving S seconds after the run "
@@ -153,23 +112,15 @@ def build_parser():
     return p
 
 
-def _design(args, max_width):
+def _design(args, width):
     """The hardware the run elaborates, with the options' run-time parameters: the front end
-    of :data:`~harris_fpga.config.FRONT_END` unless the options change it.
+    of :data:`~harris_fpga.config.FRONT_END`, its lines the image's ``width``, unless the
+    options change it.
     """
-    if args.cell == 0 and args.per_cell is not None:
-        raise _UsageError("--per-cell needs a grid: not with --cell 0")
-    if args.cell == 0 and args.all_maxima:
-        raise _UsageError("--all-maxima needs a grid to bypass: without one (--cell 0) every "
-                          "local maximum is emitted already")
-    if args.budget is None:
-        budget = 0 if args.threshold is not None else FRONT_END.budget
-    else:
-        budget = args.budget
-    return HarrisConfig(max_width=max_width, gaussian=args.gaussian, cell=args.cell or None,
-                        per_cell=args.per_cell or FRONT_END.per_cell, subpixel=True,
-                        budget_unit=True, threshold=args.threshold or 0, budget=budget,
-                        all_maxima=args.all_maxima)
+    try:
+        return from_args(args, replace(FRONT_END, max_width=width))
+    except ConfigError as e:
+        raise _UsageError(str(e)) from None
 
 
 def _mode(config, *, primed):
@@ -425,11 +376,10 @@ def _run(args, out):
     if max(width, height) > HarrisConfig.MAX_SIZE:
         raise _UsageError(f"{path}: the image is {width}×{height}; corner records hold "
                           f"coordinates up to {HarrisConfig.MAX_SIZE}")
-    max_width = width if args.max_width is None else args.max_width
-    if width > max_width:
+    design = _design(args, width)
+    if width > design.max_width:
         raise _UsageError(f"{path}: the image is {width} pixels wide, more than --max-width "
-                          f"{max_width}")
-    design = _design(args, max_width)
+                          f"{design.max_width}")
     viewer, hint = _viewer(args.viewer)
     if viewer == "web":
         _check_ports(args)

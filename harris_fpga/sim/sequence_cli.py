@@ -26,9 +26,10 @@ from fractions import Fraction
 
 import numpy as np
 
+from ..cli_parser import int_in
 from ..config import HarrisConfig
 from ..frames import VIDEO_SUFFIXES, FrameError, builtin_sequence, open_frames, parse_frame_range
-from ..outputs import OutputDir, config_dict
+from ..outputs import OutputDir
 from ..reference import TOLERANCE
 from ..sequence_outputs import SEQUENCE_FILES, SequenceWriter, h264_encoder
 from ..tracking import EPS
@@ -66,7 +67,7 @@ def _frame_range(text):
 def add_options(parser):
     """Add the sequence options to the command's parser (:func:`.cli.build_parser`)."""
     parser.add_argument("--builtin-sequence", nargs="?", const=BUILTIN_FRAMES,
-                        type=cli._int_in(1), metavar="N",
+                        type=int_in(1), metavar="N",
                         help=f"instead of a PATH, the bundled photo under a known pan, "
                              f"rotation and zoom, N frames (default {BUILTIN_FRAMES})")
     parser.add_argument("--frames", type=_frame_range, metavar="A:B[:STEP]",
@@ -201,12 +202,11 @@ def _checked(args, out):
     if max(width, height) > HarrisConfig.MAX_SIZE:
         raise cli._UsageError(f"{source.names[0]}: the frame is {width}×{height}; corner "
                               f"records hold coordinates up to {HarrisConfig.MAX_SIZE}")
-    max_width = width if args.max_width is None else args.max_width
-    if width > max_width:
+    design = cli._design(args, width)
+    if width > design.max_width:
         raise cli._UsageError(f"{source.names[0]}: the frame is {width} pixels wide, more "
-                              f"than --max-width {max_width}")
+                              f"than --max-width {design.max_width}")
     mode, timing = _timing(args, width, height)
-    design = cli._design(args, max_width)
     viewer, hint = cli._viewer(args.viewer)
     if viewer == "web":
         cli._check_ports(args)
@@ -320,7 +320,7 @@ def _report(runner, config, backend, mode, width, height, compile_s, files):
                ours=_spread([f["reference"][kind]["ours"] for f in frames]))
         for kind in frames[0]["reference"]}
     return dict(
-        width=int(width), height=int(height), backend=backend, config=config_dict(config),
+        width=int(width), height=int(height), backend=backend, config=config.to_json(),
         timing="none" if mode is None else mode.name,
         frame_cycles=None if mode is None else mode.frame_cycles,
         frames=len(frames), pixels=pixels,
