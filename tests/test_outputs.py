@@ -4,6 +4,8 @@ import errno
 import json
 import os
 import stat
+from dataclasses import fields
+from fractions import Fraction
 
 import numpy as np
 import pytest
@@ -13,8 +15,8 @@ from harris_fpga import outputs
 from harris_fpga.config import HarrisConfig
 from harris_fpga.image import default_image_path, load_gray
 from harris_fpga.model import STAGES, corners_from_stages, harris_stages
-from harris_fpga.outputs import (LAST_FILE, OUTPUT_FILES, OutputDir, OutputError, config_dict,
-                                 make_report, overlay_image, read_corners_csv, write_outputs)
+from harris_fpga.outputs import (LAST_FILE, OUTPUT_FILES, OutputDir, OutputError, make_report,
+                                 overlay_image, read_corners_csv, write_outputs)
 from harris_fpga.sim.result import SimResult
 from tests.mounts import tmpfs
 
@@ -48,28 +50,41 @@ def _report(result):
                        wall_s=1.25)
 
 
-@pytest.mark.parametrize("config", [HarrisConfig(), CONFIG,
-                                    HarrisConfig(max_width=7, k="1/16", threshold=5)])
+@pytest.mark.parametrize("config", [
+    HarrisConfig(), CONFIG, HarrisConfig(max_width=7, k="1/16", threshold=5),
+    HarrisConfig(max_width=65535, gaussian=5, k=0.0625, cell=4096, per_cell=16, subpixel=True,
+                 budget_unit=True, threshold=2 ** 31 - 1, budget=65535, all_maxima=True),
+    HarrisConfig(k="16383/65536", cell=2, per_cell=1)])
 def test_config_round_trips_through_json(config):
-    d = json.loads(json.dumps(config_dict(config)))
-    assert HarrisConfig(**d) == config
-    assert isinstance(d["k"], str)
+    d = json.loads(json.dumps(config.to_json()))
+    back = HarrisConfig.from_json(d)
+    assert back == config and back.to_json() == d
+    assert isinstance(back.k, Fraction) and back.k == config.k
+    # Every parameter is recorded, each a plain JSON value.
+    assert set(d) == {f.name for f in fields(HarrisConfig)}
+    assert all(type(v) in (int, bool, str, type(None)) for v in d.values())
 
 
-def test_config_dict_k_is_exact_fraction():
-    assert config_dict(HarrisConfig())["k"] == "13/256"
+def test_config_json_k_is_exact_fraction():
+    assert HarrisConfig().to_json()["k"] == "13/256"
+    assert HarrisConfig(k=0.0625).to_json()["k"] == "1/16"
 
 
-def test_config_dict_wrong_type():
-    with pytest.raises(TypeError, match="HarrisConfig"):
-        config_dict(dict(max_width=4))
+@pytest.mark.parametrize("fields_, error", [
+    ([["max_width", 4]], TypeError),
+    (dict(max_width=4, colour="red"), TypeError),
+    (dict(cell=1), ValueError),
+    (dict(k="0.3"), ValueError)])
+def test_config_from_json_refuses_what_no_configuration_is(fields_, error):
+    with pytest.raises(error):
+        HarrisConfig.from_json(fields_)
 
 
 def test_report(result):
     report = _report(result)
     h, w = result.stages["gray"].shape
     assert report == dict(
-        width=w, height=h, backend="pysim", config=config_dict(CONFIG),
+        width=w, height=h, backend="pysim", config=CONFIG.to_json(),
         cycles=result.cycles, pixels=h * w, cycles_per_pixel=result.cycles / (h * w),
         corners=len(result.corners), bit_exact=True,
         reference=dict(REFERENCE, tolerance_px=2), threshold=CONFIG.threshold, wall_s=1.25)

@@ -14,7 +14,6 @@ fine texture and the half a million local maxima of a real phone photo, saved as
 ``python -m harris_fpga.bench.phone --out DIR`` runs it alone and prints the figures.
 """
 
-import argparse
 import json
 import os
 import resource
@@ -26,6 +25,8 @@ from pathlib import Path
 
 import numpy as np
 from PIL import Image
+
+from ..cli_parser import OneLineParser
 
 __all__ = ["PHONE_SIZE", "phone_photo", "measure_phone"]
 
@@ -151,8 +152,8 @@ def table(figures):
 
 
 def main(argv=None):
-    parser = argparse.ArgumentParser(prog="python -m harris_fpga.bench.phone",
-                                     description=__doc__.splitlines()[0])
+    parser = OneLineParser(prog="python -m harris_fpga.bench.phone",
+                           description=__doc__.splitlines()[0])
     parser.add_argument("--out", metavar="DIR", help="keep the runs here (default: a "
                         "temporary folder, deleted)")
     args = parser.parse_args(argv)

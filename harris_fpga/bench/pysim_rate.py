@@ -12,7 +12,6 @@ busy one, the simulator using one core.
 ``python -m harris_fpga.bench.pysim_rate`` runs this section alone and prints its table.
 """
 
-import argparse
 import os
 import statistics
 import sys
@@ -21,6 +20,7 @@ from dataclasses import replace
 
 import numpy as np
 
+from ..cli_parser import OneLineParser
 from ..config import FRONT_END, HarrisConfig
 from ..image import default_image_path, load_gray
 from ..model import harris_sequence, primed_threshold
@@ -137,8 +137,8 @@ def table(figures):
 
 
 def main(argv=None):
-    parser = argparse.ArgumentParser(prog="python -m harris_fpga.bench.pysim_rate",
-                                     description=__doc__.splitlines()[0])
+    parser = OneLineParser(prog="python -m harris_fpga.bench.pysim_rate",
+                           description=__doc__.splitlines()[0])
     parser.parse_args(argv)
     started = time.perf_counter()
 

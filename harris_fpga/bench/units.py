@@ -13,7 +13,6 @@ ULX3S's UART top, with ``-noabc9`` too, and on its detector alone.
 ``python -m harris_fpga.bench.units`` runs this section alone and prints its table.
 """
 
-import argparse
 import json
 import re
 import subprocess
@@ -25,6 +24,7 @@ from pathlib import Path
 from ..bitstream import platform_family
 from ..bitstream.gatelevel import synthesize_netlist
 from ..boards import board_design
+from ..cli_parser import OneLineParser
 from .boards import log_cause
 
 __all__ = ["CELL_KINDS", "unit_cells", "measure_units", "table"]
@@ -138,8 +138,8 @@ def table(figures):
 
 
 def main(argv=None):
-    parser = argparse.ArgumentParser(prog="python -m harris_fpga.bench.units",
-                                     description=__doc__.splitlines()[0])
+    parser = OneLineParser(prog="python -m harris_fpga.bench.units",
+                           description=__doc__.splitlines()[0])
     parser.parse_args(argv)
     figures = measure_units(lambda message: print(message, file=sys.stderr, flush=True))
     print(table(figures))

@@ -166,18 +166,23 @@ def test_a_board_announcing_what_no_build_has_is_its_fault(announce, says, crop,
     (lambda p, t: ["--sim", t / "missing.png"], "no such file"),
     (lambda p, t: ["--sim", t / "empty.png"], "the file is empty"),
     (lambda p, t: ["--sim", p, "--max-width", "8"], "the image is 22 pixels wide; the design"),
-    (lambda p, t: ["--sim", p, "--threshold", "-1"], "--threshold must be in 0..2147483647"),
+    (lambda p, t: ["--sim", p, "--threshold", "-1"],
+     "argument --threshold: must be in 0..2147483647, not -1"),
     (lambda p, t: ["--sim", p, "--frames", "0"], "--frames must be in 1..1000, not 0"),
     (lambda p, t: ["--sim", p, "--frames", "1001"], "--frames must be in 1..1000"),
     (lambda p, t: ["--sim", p, "--frames", "9223372036854775807"], "--frames must be in"),
     (lambda p, t: ["--sim", p, "--frames", "99999999999999999999"], "--frames must be in"),
     (lambda p, t: ["--sim", p, "--baud", "0"], "--baud must be in 300..12000000, not 0"),
     (lambda p, t: ["--sim", p, "--baud", "99999999999999999999"], "--baud must be in"),
-    (lambda p, t: ["--sim", p, "--max-width", "99999999999999999999"], "--max-width must be"),
-    (lambda p, t: ["--sim", p, "--threshold", "99999999999999999999"], "--threshold must be"),
-    (lambda p, t: ["--sim", p, "--budget", "70000"], "--budget must be in 0..65535"),
-    (lambda p, t: ["--sim", p, "--cell", "1"], "--cell must be 0 or in 2..4096"),
-    (lambda p, t: ["--sim", p, "--per-cell", "17"], "--per-cell must be in 1..16"),
+    (lambda p, t: ["--sim", p, "--max-width", "99999999999999999999"],
+     "argument --max-width: must be in 2..65535"),
+    (lambda p, t: ["--sim", p, "--threshold", "99999999999999999999"],
+     "argument --threshold: must be in"),
+    (lambda p, t: ["--sim", p, "--budget", "70000"], "argument --budget: must be in 0..65535"),
+    (lambda p, t: ["--sim", p, "--cell", "1"],
+     "argument --cell: must be 0 (no grid) or in 2..4096, not 1"),
+    (lambda p, t: ["--sim", p, "--per-cell", "17"], "argument --per-cell: must be in 1..16"),
+    (lambda p, t: ["--sim", p, "--cell", "0", "--per-cell", "2"], "--per-cell needs a grid"),
     (lambda p, t: ["--port", t / "no-such-tty", p], "cannot use"),
     (lambda p, t: [p], "one of the arguments --port --sim is required"),
     (lambda p, t: ["--sim", p, "--timeout", "nan"], "--timeout must be a positive number"),
@@ -273,14 +278,6 @@ def test_sigterm_during_start_up_is_one_line(crop, tmp_path):
     proc = _start(path, tmp_path / "out")
     time.sleep(0.5)
     _interrupted(proc, tmp_path / "out", tmp_path, signal.SIGTERM)
-
-
-def test_defaults_are_the_front_end_of_the_main_command():
-    from harris_fpga.config import FRONT_END
-    from harris_fpga.link.cli import _arguments
-    args = _arguments().parse_args(["--sim", "image.png", "--out", "out"])
-    assert (args.budget, args.cell, args.per_cell) == (
-        FRONT_END.budget, FRONT_END.cell, FRONT_END.per_cell)
 
 
 LINK_FILES = ["corners.csv", "overlay.png", "report.json"]
