@@ -121,7 +121,9 @@ def given_options(args):
 def from_args(args, defaults):
     """The configuration the options in ``args`` ask for: ``defaults`` with the options given.
 
-    ``--threshold`` without ``--budget`` is a fixed threshold, the budget off.
+    ``--threshold`` without ``--budget`` is a fixed threshold, the budget off. ``--per-cell``
+    with ``--cell 0`` is kept, unused, as a board's fit offers ``--cell 0`` beside the options
+    given.
 
     Raises
     ------
@@ -131,12 +133,9 @@ def from_args(args, defaults):
     values = {name: getattr(args, name) for name in given_options(args)}
     if "threshold" in values and "budget" not in values:
         values["budget"] = 0
-    if "cell" in values and values["cell"] is None:
-        if "per_cell" in values:
-            raise ConfigError(f"--per-cell needs a grid: not with --cell {NO_GRID}")
-        if values.get("all_maxima"):
-            raise ConfigError(f"--all-maxima needs a grid to bypass: without one (--cell "
-                              f"{NO_GRID}) every local maximum is emitted already")
+    if "cell" in values and values["cell"] is None and values.get("all_maxima"):
+        raise ConfigError(f"--all-maxima needs a grid to bypass: without one (--cell "
+                          f"{NO_GRID}) every local maximum is emitted already")
     try:
         return replace(defaults, **values)
     except (TypeError, ValueError) as e:

@@ -4,7 +4,6 @@ from dataclasses import replace
 
 import pytest
 
-from harris_fpga.bitstream import board_main
 from harris_fpga.bitstream.options import board_parser
 from harris_fpga.boards import icebreaker, ulx3s
 from harris_fpga.config import FRONT_END, HarrisConfig
@@ -106,27 +105,18 @@ def test_a_bad_run_time_value_is_the_same_line_on_both_runs(argv, message, capsy
         dict.fromkeys(RUNS, message)
 
 
-@pytest.mark.parametrize("command, argv, message", [
-    *((command, ["--cell", "0", "--per-cell", "2"], "--per-cell needs a grid: not with --cell 0")
-      for command in COMMANDS),
-    *((command, ["--cell", "0", "--all-maxima"], "--all-maxima needs a grid to bypass")
-      for command in RUNS),
-])
-def test_options_that_make_no_configuration_are_refused(command, argv, message):
-    with pytest.raises(ConfigError, match=message):
-        _config(command, argv)
+@pytest.mark.parametrize("command", RUNS)
+def test_all_maxima_without_a_grid_is_refused(command):
+    with pytest.raises(ConfigError, match=r"^--all-maxima needs a grid to bypass: without one "
+                                          r"\(--cell 0\) every local maximum is emitted"):
+        _config(command, ["--cell", "0", "--all-maxima"])
 
 
-@pytest.mark.parametrize("name", ["icebreaker", "ulx3s"])
-def test_a_board_refuses_them_in_one_line_exit_2(name, capsys):
-    module = {"icebreaker": icebreaker, "ulx3s": ulx3s}[name]
-    with pytest.raises(SystemExit) as exit_info:
-        board_main(board=name, make_top=module.make_top, defaults=module.DEFAULTS,
-                   variants=getattr(module, "VARIANTS", None),
-                   argv=["--cell", "0", "--per-cell", "2", "--estimate"])
-    assert exit_info.value.code == 2
-    assert capsys.readouterr().err == (f"boards/{name}.py: error: --per-cell needs a grid: not "
-                                       f"with --cell 0\n")
+@pytest.mark.parametrize("command", COMMANDS)
+def test_per_cell_without_a_grid_is_kept_as_a_board_fit_offers_it(command):
+    # The fit of a board offers `--cell 0` to a command line that gives --per-cell already.
+    config = _config(command, ["--per-cell", "2", "--cell", "0"])
+    assert (config.cell, config.per_cell, config.selects) == (None, 2, False)
 
 
 def test_only_the_options_given_are_in_the_namespace():

@@ -13,7 +13,8 @@ import numpy as np
 import pytest
 
 from harris_fpga.bench.__main__ import main
-from harris_fpga.bench.boards import Variant, build_variant
+from harris_fpga.bench.boards import Variant, build_variant, load_reports
+from harris_fpga.bench.markdown import _boards as boards_section
 from harris_fpga.bench.markdown import variants_table
 from harris_fpga.bench.checkerboard import localisation, render_checkerboard
 from harris_fpga.bench.quality import WARPS
@@ -36,7 +37,7 @@ def _positive(value):
 def _board_report(board, max_width):
     used = lambda u, a: dict(used=u, available=a)
     return dict(board=board, device="test", clock_mhz=50.0, fmax_mhz=60.0, timing_met=True,
-                max_width=max_width, gaussian=HarrisConfig.gaussian, luts=used(4000, 5280),
+                config=HarrisConfig(max_width=max_width).to_json(), luts=used(4000, 5280),
                 ffs=used(3000, 5280), brams=used(20, 30), dsps=used(4, 8),
                 bitstream="top.bin", build_s=60.0,
                 critical_path={"delay_ns": 16.1, "from": "a", "to": "b", "to_input": "data",
@@ -185,6 +186,46 @@ def test_reused_board_report(tiny_run):
     assert not any(r["fits"] or r["fps_zero_blanking"] or r["fps_blanking"]
                    for r in rates.values())
     assert "lines over 320 px" in (tiny_run[1] / "bench.md").read_text()
+
+
+def test_a_board_report_written_flat_is_read_as_the_nested_one(tmp_path):
+    # A build that ran before the configuration went under "config" left its parameters
+    # beside the other fields; the first reports had the window and the lines alone.
+    flat = {key: value for key, value in _board_report("flat", 640).items() if key != "config"}
+    reports = {
+        "nested": _board_report("nested", 1024),
+        "flat": flat | dict(max_width=640, gaussian=5, k="13/256", cell=16, per_cell=3,
+                            subpixel=True, budget_unit=False, baud=3_000_000),
+        "first": flat | dict(board="first", max_width=800, gaussian=5),
+    }
+    for name, report in reports.items():
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "report.json").write_text(json.dumps(report))
+    read = {r["board"]: r for r in load_reports(tmp_path)}
+    assert {name: HarrisConfig.from_json(r["config"]) for name, r in read.items()} == {
+        "nested": HarrisConfig(max_width=1024),
+        "flat": HarrisConfig(max_width=640, gaussian=5, cell=16, per_cell=3, subpixel=True),
+        "first": HarrisConfig(max_width=800, gaussian=5)}
+    assert not any(key in r for r in read.values()
+                   for key in ("max_width", "gaussian", "k", "cell", "per_cell"))
+    assert read["flat"]["baud"] == 3_000_000 and read["flat"]["luts"] == flat["luts"]
+    # Each renders in the boards' table, its own lines and window in its row.
+    table = boards_section(dict(boards=[r | dict(frame_rates=[]) for r in read.values()]),
+                           tmp_path)
+    rows = {line.split(" | ")[0].strip("| "): line for line in table.splitlines()
+            if line.startswith("| ") and " | test | " in line}
+    assert {name: row.split(" | ")[7:9] for name, row in rows.items()} == {
+        "nested": ["1024", "3×3"], "flat": ["640", "5×5"], "first": ["800", "5×5"]}
+
+
+def test_a_board_report_with_a_configuration_no_build_has_is_an_error(tmp_path):
+    report = _board_report("bad", 640)
+    report["config"]["cell"] = 1
+    (tmp_path / "bad").mkdir()
+    (tmp_path / "bad" / "report.json").write_text(json.dumps(report))
+    (read,) = load_reports(tmp_path)
+    assert read["board"] == "bad"
+    assert "cell must be None or an integer in [2, 4096]" in read["error"]
 
 
 def test_tiny_alone_builds_no_board(tmp_path, monkeypatch):

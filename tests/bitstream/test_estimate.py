@@ -14,8 +14,10 @@ import harris_fpga.bitstream
 from harris_fpga.bitstream import board_main, fit_options
 from harris_fpga.bitstream.estimate import DEVICES, block_rams, needs
 from harris_fpga.bitstream.fit import FIT_OPTIONS, Fitter
+from harris_fpga.bitstream.options import board_parser
 from harris_fpga.bitstream.toolchain import use_yowasp_where_missing
 from harris_fpga.boards import board_args, icebreaker, ulx3s
+from harris_fpga.config_args import given_options
 
 BOARDS = {"icebreaker": icebreaker, "ulx3s": ulx3s}
 
@@ -72,8 +74,7 @@ def _exit(argv, board="ulx3s"):
     try:
         return board_main(board=board, make_top=module.make_top, defaults=module.DEFAULTS,
                           synth_opts=module.SYNTH_OPTS,
-                          variants=getattr(module, "VARIANTS", None),
-                          default_variant=getattr(module, "DEFAULT_VARIANT", None), argv=argv)
+                          variants=getattr(module, "VARIANTS", None), argv=argv)
     except SystemExit as e:
         return e.code
 
@@ -120,13 +121,15 @@ def test_each_variant_builds_its_largest_fitting_defaults(capsys, no_build):
         out = capsys.readouterr().out.splitlines()
         device = f"LFE5U-{variant}"
         capacity = DEVICES[device]
-        chosen = dict(ulx3s.DEFAULTS)
+        chosen = ulx3s.DEFAULTS.options()
         if variant in ("12F", "25F"):
             note, = [line for line in out if "defaults" in line]
             assert note.startswith(f"{device}: defaults --") and "(the 85F's do not fit: " in note
-            for flag, value in re.findall(r"--([a-z-]+)(?: (\d+))?", note.split("(")[0]):
-                key = flag.replace("-", "_").removeprefix("no_")
-                chosen[key] = int(value) if value else False
+            # The note's options, as the command line reads them.
+            options = note.split("(")[0].split(": defaults ")[1].split()
+            parsed = board_parser(board="ulx3s", defaults=ulx3s.DEFAULTS,
+                                  variants=ulx3s.VARIANTS).parse_args(options)
+            chosen |= {key: getattr(parsed, key) for key in given_options(parsed)}
         else:
             assert not any("defaults" in line for line in out)
         fitter = Fitter(ulx3s.make_top, argparse.Namespace(**vars(board_args("ulx3s"))
@@ -135,7 +138,7 @@ def test_each_variant_builds_its_largest_fitting_defaults(capsys, no_build):
         need = fitter.needs({})
         assert need.brams <= capacity.brams and need.dsps <= capacity.dsps
         assert f"needs {need.brams} of {capacity.brams} block RAMs" in out[-1]
-        if chosen["per_cell"] < ulx3s.DEFAULTS["per_cell"]:
+        if chosen["per_cell"] < ulx3s.DEFAULTS.config.per_cell:
             # The largest: one corner more per cell does not fit.
             assert not fitter.fits({"per_cell": chosen["per_cell"] + 1})
 

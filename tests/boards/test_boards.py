@@ -60,7 +60,8 @@ def test_ulx3s_smoke(variant):
     (["--out", "x", "--clock-mhz", "900"], "An iCE40 PLL cannot make 900 MHz from 12 MHz"),
     (["--out", "x", "--baud", "50000000"], "Baud rate 50000000 is too high for a 48000000.0 Hz"),
     (["--out", "x", "--baud", "3300000"], "Baud rate 3300000 is 3.0% off at 48000000.0 Hz"),
-    (["--out", "x", "--max-width", "1"], "max_width must be an integer in 2..65535"),
+    (["--out", "x", "--max-width", "1"], "argument --max-width: must be in 2..65535, not 1"),
+    (["--out", "x", "--cell", "1"], "argument --cell: must be 0 (no grid) or in 2..4096, not 1"),
     (["--out", "x", "--seeds", "1,x"], "seeds must be comma-separated integers, not '1,x'"),
     (["--out", "x", "--seeds", ""], "seeds must be comma-separated integers, not ''"),
     ([], "the following arguments are required: --out"),
@@ -298,7 +299,6 @@ def test_critical_path_in_design_names(tmp_path):
 
 def test_ulx3s_builds_the_front_end_of_the_main_command():
     from harris_fpga.config import FRONT_END
-    defaults = _board("ulx3s").DEFAULTS
-    assert (defaults["cell"], defaults["per_cell"], defaults["subpixel"],
-            defaults["budget_unit"]) == (FRONT_END.cell, FRONT_END.per_cell,
-                                         FRONT_END.subpixel, FRONT_END.budget_unit)
+    config = _board("ulx3s").DEFAULTS.config
+    assert (config.cell, config.per_cell, config.subpixel, config.budget_unit) == (
+        FRONT_END.cell, FRONT_END.per_cell, FRONT_END.subpixel, FRONT_END.budget_unit)

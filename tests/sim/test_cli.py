@@ -310,7 +310,6 @@ BAD = [
     (["--cell", "4097"], "--cell"),
     (["--per-cell", "0"], "--per-cell"),
     (["--per-cell", "17"], "--per-cell"),
-    (["--cell", "0", "--per-cell", "2"], "--per-cell needs a grid"),
     (["--cell", "0", "--all-maxima"], "--all-maxima needs a grid"),
     (["--gaussian", "4"], "--gaussian"),
     (["--stall", "1"], "--stall"),
