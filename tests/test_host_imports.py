@@ -9,6 +9,8 @@ import sys
 HOST_MODULES = (
     "harris_fpga",
     "harris_fpga.cli_signals",
+    "harris_fpga.cli_parser",
+    "harris_fpga.config_args",
     "harris_fpga.commands",
     "harris_fpga.config",
     "harris_fpga.video_modes",
