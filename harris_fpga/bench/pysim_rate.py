@@ -26,14 +26,14 @@ from ..image import default_image_path, load_gray
 from ..model import harris_sequence, primed_threshold
 from ..photos import centre_crop
 
-__all__ = ["BAND_ROWS", "measure_pysim_rate", "table"]
+__all__ = ["BAND_ROWS", "band_designs", "measure_pysim_rate", "table"]
 
 #: Rows of the band: 320×12, 3,840 pixels, so that three runs of both designs take under two
 #: minutes of CPU time (a 320×16 band took 130 s).
 BAND_ROWS = 12
 
 
-def _designs(gray):
+def band_designs(gray):
     """The main command's default design for the photo, and the plain one, at one threshold.
 
     The threshold is the one the command primes the budget with on the whole photo, so that
@@ -81,7 +81,7 @@ def measure_pysim_rate(log, *, rows=BAND_ROWS, width=None, repeats=3):
     path = default_image_path()
     gray = load_gray(path)
     crop = centre_crop(gray, width or gray.shape[1], rows)
-    designs = _designs(gray)
+    designs = band_designs(gray)
     expected = {name: harris_sequence([(crop, config)])[0]["corners"]
                 for name, config in designs.items()}
     out = dict(photo=path.name, photo_size=[gray.shape[1], gray.shape[0]],

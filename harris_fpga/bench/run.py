@@ -138,10 +138,16 @@ def machine():
             versions[package] = metadata.version(package)
         except metadata.PackageNotFoundError:
             versions[package] = None
-    # Other work on the machine slows every timed figure; the load says how busy it was.
-    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
     return dict(cpu=cpu, cores=os.cpu_count(), system=platform.platform(),
-                python=platform.python_version(), packages=versions, load_average_at_start=load)
+                python=platform.python_version(), packages=versions,
+                load_average_at_start=_load_average())
+
+
+def _load_average():
+    """The 1-minute load average: other work on the machine slows every timed figure, and the
+    load says how busy it was.
+    """
+    return os.getloadavg()[0] if hasattr(os, "getloadavg") else None
 
 
 def _boards(plan, boards_dir, log):
@@ -242,4 +248,5 @@ def run_bench(out_dir, plan, log):
                              for (w, h), t in VIDEO_MODES.items()}
     result["comparison"] = _comparison(result["throughput"], boards)
     result["wall_s"] = time.perf_counter() - started
+    result["load_average_at_end"] = _load_average()
     return result

@@ -5,11 +5,15 @@ from ..gateware.fabric import Fabric
 from ..sim.verilator import run_verilator
 from .frames import frame
 
-__all__ = ["DESIGN_WIDTHS", "design_for", "measure_throughput"]
+__all__ = ["DESIGN_WIDTHS", "STALL_SEED", "design_for", "measure_throughput"]
 
 #: Line-buffer lengths of the designs the benchmark elaborates: each frame runs on the
 #: shortest one that holds its lines, so a handful of compiled models serves every size.
 DESIGN_WIDTHS = (320, 640, 1920)
+
+#: Seed of every stalled run's pattern (:mod:`harris_fpga.sim.stalls`), so that a stalled
+#: row's cycles are as deterministic as an unstalled one's.
+STALL_SEED = 1
 
 
 def design_for(width, gaussian=HarrisConfig.gaussian):
@@ -56,7 +60,7 @@ def measure_throughput(sizes, stalls, *, cache_dirs, log, config=None, fabric=Fa
         for stall in stalls:
             log(f"throughput: {width}×{height}, stall {stall:g} (Verilator, max width "
                 f"{design.max_width}, {design.gaussian}×{design.gaussian} window)")
-            result = run_verilator(gray, design, stall=stall, seed=1,
+            result = run_verilator(gray, design, stall=stall, seed=STALL_SEED,
                                    cache_dir=cache_dirs.get(design), fabric=fabric)
             latency = int(result.pixel_cycles[0, 0])
             rows.append(dict(width=width, height=height, max_width=design.max_width,
