@@ -7,6 +7,9 @@ cycles of the pysim rate's band (Verilator's cycles are pysim's, cycle for cycle
 simulated again here with Verilator, in seconds once the models are cached, so a page
 generated for an older design fails. The other rows are timed, or a board build's, or minutes
 of simulation (the camera sequence's 300 frames), and are not re-derived.
+
+Slow: the test run's own model cache starts empty, and the benchmark's 1920-pixel design is
+compiled for this test alone (the 320- and 640-pixel ones are the simulator tests' too).
 """
 
 import pytest
@@ -21,6 +24,8 @@ from harris_fpga.photos import centre_crop
 from harris_fpga.sim.verilator import run_verilator
 
 from .page import PAGE, number, sections, table_rows
+
+pytestmark = pytest.mark.slow(minutes=2)
 
 SECTIONS = sections(PAGE.read_text(encoding="utf-8"))
 
