@@ -28,8 +28,8 @@ from ..photos import centre_crop
 
 __all__ = ["BAND_ROWS", "band_designs", "measure_pysim_rate", "table"]
 
-#: Rows of the band: 320×12, 3,840 pixels, so that three runs of both designs take under two
-#: minutes of CPU time (a 320×16 band took 130 s).
+#: Rows of the band: 320×12, 3,840 pixels, so that three runs of both designs take a couple
+#: of minutes of CPU time, not more (the page gives each run's seconds).
 BAND_ROWS = 12
 
 

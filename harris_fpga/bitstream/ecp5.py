@@ -2,7 +2,7 @@
 
 Yosys maps an ECP5 ``*`` to a ``MULT18X18D`` with no register, and a memory to a ``DP16KD``
 whose output register is off: it infers neither. At 150 MHz both are too slow that way (the
-DP16KD's unregistered output alone takes 5.8 ns of the 6.7), so the ULX3S build instantiates
+DP16KD's unregistered output alone takes most of the clock period), so the ULX3S build instantiates
 them here, with the registers on, in the shapes the core's
 :class:`~harris_fpga.gateware.multiplier.PipelinedMultiplier` and
 :class:`~harris_fpga.gateware.line_memory.LineMemory` define, each with its latency: the
@@ -127,19 +127,19 @@ class ECP5DistributedFIFO(Elaboratable, FIFOInterface):
     distributed RAM and its flags in flip-flops.
 
     Left to itself, Yosys puts a 256-byte queue in a block RAM and merges the register that
-    reads it into the block's read, whose unregistered output (5.8 ns) then feeds the logic
-    behind it; the distributed RAM's read is a few LUT levels, and the register after it
-    (flip-flops) keeps them off the logic that takes each byte: read unregistered, they ran
-    into the frame parser's sync-word comparisons (8.9 ns). Whether the storage is full or
-    empty is kept in flip-flops, set from the next level, rather than the level compared when
-    the flags are needed: the write's comparison ran into the enables of the RAM's sixteen
-    blocks (8.0 ns). The storage is a memory per 16 words, one LUT RAM deep, and the read picks
-    its word by a one-hot register of the block that holds the head, an AND-OR: decoded from
-    the read address, the multiplexer across the blocks took four LUTs after the RAM
-    (7.5 ns). Each block's word at the next clock's head is read a clock ahead, into
-    flip-flops, and the AND-OR picks among those (with a word written there in that clock
-    taken from the write instead): from the read address through the RAM and the AND-OR into
-    the output register, 150 MHz ULX3S builds stopped at 6.7 to 6.8 ns, 4 logic levels.
+    reads it into the block's read, whose slow unregistered output then feeds the logic behind
+    it; the distributed RAM's read is a few LUT levels, and the register after it (flip-flops)
+    keeps them off the logic that takes each byte: read unregistered, they ran into the frame
+    parser's sync-word comparisons, a critical path. Whether the storage is full or empty is
+    kept in flip-flops, set from the next level, rather than the level compared when the flags
+    are needed: the write's comparison ran into the enables of the RAM's sixteen blocks. The
+    storage is a memory per 16 words, one LUT RAM deep, and the read picks its word by a one-hot
+    register of the block that holds the head, an AND-OR: decoded from the read address, the
+    multiplexer across the blocks took four LUTs after the RAM. Each block's word at the next
+    clock's head is read a clock ahead, into flip-flops, and the AND-OR picks among those (with
+    a word written there in that clock taken from the write instead): from the read address
+    through the RAM and the AND-OR into the output register is then 4 logic levels, within a 150
+    MHz clock (docs/timing.md gives the builds' paths).
     """
 
     #: Words in a LUT RAM (``DPR16X4``).
@@ -204,7 +204,7 @@ class ECP5DistributedFIFO(Elaboratable, FIFOInterface):
                 m.d.sync += head.eq(head.rotate_left(1))
         # The flags follow the level's step, not the next level compared: through the sum's
         # carry chain into the comparisons, the parser's read stopped a 150 MHz build on
-        # `not_full` (7.3 ns, 5 logic levels). The comparisons with the level are of the
+        # `not_full`, 5 logic levels. The comparisons with the level are of the
         # flip-flops, beside the read's logic.
         up = do_write & ~do_read
         down = do_read & ~do_write

@@ -80,16 +80,15 @@ _NOT_BLOCK = {"distributed", "logic", "registers"}
 #: Family → (LUTs, LUTs per flip-flop) of the LUT estimate, ``LUTs + per flip-flop × ffs``.
 #: The iCE40's is fitted to Yosys's LUT count (the build's, nextpnr's, is the same) of five
 #: syntheses of the iCEBreaker's UART top: at 1024 and 640-pixel lines with no front-end
-#: unit, at 640 with the grid selection (2 corners a cell), the sub-pixel unit or the budget;
-#: it comes within 6.1 % of each. The ECP5's is the 85F's default build's 14 810 LUTs (its
-#: 14 906 less the receive buffer's LUT RAM) over its 17 773 flip-flops counted here; the 25F's
-#: defaults, synthesised, have 11.8 % fewer LUTs than it estimates (Yosys's 7 203 LUT4s,
-#: 1 828 two-LUT carry cells and 48 two-LUT RAMs).
+#: unit, at 640 with the grid selection (2 corners a cell), the sub-pixel unit or the budget.
+#: The ECP5's is the 85F's default build's LUTs (less the receive buffer's LUT RAM) over its
+#: flip-flops counted here, and the 25F's defaults, synthesised, check it. Each fit's errors
+#: are in docs/timing.md (*Fitting the device*).
 LUT_MODEL = {"ice40": (1110, 0.661), "ecp5": (0, 0.833)}
 
 #: Family → how far the LUT and flip-flop estimates may be from the build's counts, as a
-#: fraction: the largest error measured, rounded up. The flip-flops come within 1.6 % of
-#: Yosys's on the iCE40's five, and 6.0 % and 7.4 % over on the ECP5's two.
+#: fraction: the largest error measured (docs/timing.md), rounded up, for the LUTs and the
+#: flip-flops alike.
 ROUGH = {"ice40": 0.10, "ecp5": 0.15}
 
 

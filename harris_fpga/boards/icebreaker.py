@@ -22,10 +22,10 @@ from ..serial.top import SerialDetector
 from .fabrics import ICE40_UP5K
 
 #: Defaults: 1024-pixel lines, the 3×3 window, 3 Mbaud (the FT2232H runs it reliably) and a
-#: 48 MHz core clock (12 MHz × 4, an exact 16 clocks per bit), at which the build meets timing
-#: with the first of its placement seeds, 3: 49.69 MHz. At 89 % of the logic cells each seed
-#: stops on another path of 3 to 5 logic levels with 14 to 17 ns of routing, so the others
-#: (docs/timing.md gives each one's fmax) are there for a changed netlist. 48 MHz carries
+#: 48 MHz core clock (12 MHz × 4, an exact 16 clocks per bit). The build tries the seeds in
+#: turn until one meets timing, the one that met it last first: with nearly every logic cell
+#: used, each seed stops on another path, so the others are there for a changed netlist
+#: (the performance page gives the build's fmax, docs/timing.md each seed's). 48 MHz carries
 #: 800×600 at 60 frames/s with VESA blanking (a 40 MHz pixel clock) and 640×480 at 60
 #: (25.175 MHz).
 #: 1024 rather than 640: the line buffers then fill their block RAMs exactly, so no read-data
@@ -93,7 +93,7 @@ class ICEBreakerTop(Elaboratable):
         # The output pins are driven from flip-flops of their own, with no enable: the placer
         # puts them by the pins, and the link's logic stays by the link. Driven straight from
         # the link's registers, a 48 MHz build's critical path ran from the parser through the
-        # green LED's register enable, beside its pin: 22.8 ns, 17.5 ns of it routing.
+        # green LED's register enable, beside its pin, most of it routing.
         pins = Signal(3, init=0b001)
         m.d.sync += pins.eq(Cat(link.tx, link.busy, link.error))
         m.d.comb += [

@@ -34,8 +34,9 @@ DEFAULT_VARIANT = "85F"
 #: Defaults: 1080p lines, the 5×5 window, 3 Mbaud (the FT231X's top rate) and a 150 MHz core
 #: clock (an exact 50 clocks per bit), the first above 1080p60's 148.5 MHz with CEA-861
 #: blanking that is a whole number of clocks per bit. With the front-end units all built
-#: (32-pixel cells of 8 corners, sub-pixel centroids, budget) the build meets timing with
-#: placement seed 1, at 151.35 MHz; seeds 2 and 3 reach 143.27 and 144.93 (docs/timing.md).
+#: (32-pixel cells of 8 corners, sub-pixel centroids, budget) the build tries the seeds in
+#: turn until one meets timing, the one that met it last first (the performance page gives the
+#: build's fmax, docs/timing.md each seed's).
 #: They are the 85F's: a variant they do not fit builds the largest configuration that does
 #: (:mod:`harris_fpga.bitstream.fit`).
 DEFAULTS = dict(max_width=1920, gaussian=5, clock_mhz=150.0, baud=3_000_000, seeds=(1, 3, 2),

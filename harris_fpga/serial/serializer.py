@@ -99,7 +99,7 @@ class RecordSerializer(wiring.Component):
         # a record begins, before anything reads them. A register given both a reset and a
         # constant to load has the two ORed into its reset input by a LUT, and on the ULX3S
         # the reset net's long first hop then ran through it (a 150 MHz build stopped there,
-        # into `chosen`, `kind` and `last`, 7.8 ns).
+        # into `chosen`, `kind` and `last`).
         count = Signal(((cfg.max_width + 1) // 2 * 0x8000).bit_length(), reset_less=True)
         records = {
             "S": _record(START, {"tag": TAG_START, "width": start.width, "height": start.height}
@@ -118,7 +118,7 @@ class RecordSerializer(wiring.Component):
         kind = Signal(range(len(kinds)), reset_less=True)
         # The byte's place in its record, one-hot: each record's byte is picked by an AND-OR of
         # its flip-flops, not by a decoder shared by every record (a 48 MHz build's critical
-        # path ran from a binary index through that decoder into `fetched_E`, 23.5 ns).
+        # path ran from a binary index through that decoder into `fetched_E`).
         at = Signal(max(len(value) for value in records.values()) // 8, init=1)
         last = Signal(reset_less=True)           # the byte on offer is its record's last
         fetch = Signal()                         # the next byte is being fetched: step 1

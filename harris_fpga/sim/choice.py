@@ -1,10 +1,9 @@
 """Which engine a run uses when none is named, and what Amaranth's simulator would cost.
 
-Amaranth's simulator is the reference engine, so it runs wherever it finishes in about a
-minute and a half: crops and thumbnails. Larger frames go to Verilator, which compiles the
-design once (about half a minute, then cached) and runs millions of cycles per second: the
-bundled 320×240 photo, five minutes in Amaranth's simulator, takes it under a minute from
-scratch, and a phone photo, hours in Amaranth's simulator, about one.
+Amaranth's simulator is the reference engine, so it runs wherever it finishes within
+:data:`PYSIM_BUDGET_S`: crops and thumbnails. Larger frames, the bundled photo included, go to
+Verilator, which compiles the design once (then cached) and runs far faster;
+docs/performance.md gives both engines' rates and the compile's seconds.
 """
 
 import shutil
@@ -15,13 +14,13 @@ __all__ = ["PYSIM_CYCLES_PER_S", "PYSIM_BUDGET_S", "expected_cycles", "pysim_sec
 #: Amaranth's simulator on this command's default design for the bundled photo (3×3 window,
 #: the grid selection, sub-pixel and budget units), in cycles per CPU second (it uses one
 #: core, so per second on an idle machine), elaboration included: the benchmark's "Amaranth
-#: simulator rate behind the engine choice" row (``python -m harris_fpga.bench.pysim_rate``),
-#: 4,947 cycles of a 320×12 band in a median 20.1 CPU seconds.
+#: simulator rate behind the engine choice" row (``python -m harris_fpga.bench.pysim_rate``) of
+#: docs/performance.md, which a test holds this to.
 PYSIM_CYCLES_PER_S = 247
 #: The 5×5 window is about a fifth slower.
 _GAUSSIAN_5_SLOWDOWN = 1.2
 #: Without the grid selection, sub-pixel and budget units the design is faster: the plain
-#: design's cycles per CPU second over the default's in the same row, 384 against 247.
+#: design's cycles per CPU second over the default's, from the same section.
 _FRONT_END_SLOWDOWN = 1.56
 
 #: Longest estimated run for which Amaranth's simulator is chosen by default.
