@@ -45,7 +45,7 @@ UNITS = ("GHz", "MHz", "kHz", "ns", "µs", "us", "ms", "s", "seconds", "second",
          "DSP", "BRAMs", "block RAMs")
 _NUMBER = r"(?<![\w.@/×-])(\d{1,3}(?:[ ,]\d{3})+|\d+)(\.\d+)?"
 _UNIT = "|".join(re.escape(u) for u in sorted(UNITS, key=len, reverse=True))
-FIGURE = re.compile(rf"{_NUMBER}(?:\s?(?:k\s)?(?:{_UNIT})(?![\w/])|×(?!\s?\d))"
+FIGURE = re.compile(rf"{_NUMBER}(?:\s*(?:k\s)?(?:{_UNIT})(?![\w/])|×(?!\s?\d))"
                     rf"|\bF1\s(?:of\s)?{_NUMBER}")
 _CODE = re.compile(r"```.*?```|``.*?``|`[^`]*`", re.S)
 

@@ -138,8 +138,8 @@ class ECP5DistributedFIFO(Elaboratable, FIFOInterface):
     multiplexer across the blocks took four LUTs after the RAM. Each block's word at the next
     clock's head is read a clock ahead, into flip-flops, and the AND-OR picks among those (with
     a word written there in that clock taken from the write instead): from the read address
-    through the RAM and the AND-OR into the output register is then 4 logic levels, within a 150
-    MHz clock (docs/timing.md gives the builds' paths).
+    through the RAM and the AND-OR into the output register is then 4 logic levels, within a
+    150 MHz clock (docs/timing.md gives the builds' paths).
     """
 
     #: Words in a LUT RAM (``DPR16X4``).
