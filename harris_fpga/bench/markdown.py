@@ -168,10 +168,14 @@ def variants_table(rows):
 
 def _variants(bench):
     rows = bench.get("variants")
+    later = ("`python -m harris_fpga.bench --variants` (or `python -m harris_fpga.bench.boards`) "
+             "builds them, in hours.")
     if rows is None:
+        return _section("Board variants", "board-variants", f"Not built in this run: {later}")
+    if not bench["plan"].get("variants"):
         return _section("Board variants", "board-variants",
-                        "Not built in this run: `python -m harris_fpga.bench --variants` (or "
-                        "`python -m harris_fpga.bench.boards`) builds them, in hours.")
+                        f"The checks up front alone; none was built in this run: {later}",
+                        variants_table(rows))
     return _section("Board variants", "board-variants", variants_table(rows))
 
 

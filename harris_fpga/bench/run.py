@@ -240,8 +240,10 @@ def run_bench(out_dir, plan, log):
         if "error" not in board:
             board["frame_rates"] = _board_frame_rates(board, log)
     result["boards"] = boards
-    result["variants"] = (measure_variants(Path(out_dir) / "variants", log) if plan.variants
-                          else None)
+    # The matrix's checks up front take seconds a build, its builds hours: every full run
+    # has the checks, and --variants the builds too.
+    result["variants"] = (None if plan.tiny else measure_variants(
+        Path(out_dir) / "variants", log, build=plan.variants))
     # Seconds of synthesis a board, which a --tiny run (whose figures mean nothing) skips.
     result["units"] = measure_units(log, boards=() if plan.tiny else ("icebreaker",))
     result["video_modes"] = {f"{w}x{h}": dict(total=[t[0], t[1]], standard=t[2])
