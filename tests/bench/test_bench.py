@@ -309,6 +309,17 @@ def test_variant_rows():
     assert "| not built |" in table[3] and "| build failed (exit 1): ERROR: x |" in table[4]
 
 
+def test_variants_checked_but_not_built():
+    from harris_fpga.bench.markdown import _variants
+    rows = [dict(name="a", command="boards/ulx3s.py --variant 45F",
+                 up_front=["LFE5U-45F: needs 83 of 108 block RAMs"])]
+    section = _variants(dict(plan=dict(variants=False), variants=rows))
+    assert "The checks up front alone; none was built in this run" in section
+    assert "| boards/ulx3s.py --variant 45F | LFE5U-45F: needs 83 of 108 block RAMs | not built |" \
+        in section
+    assert "Not built in this run" in _variants(dict(plan=dict(variants=False), variants=None))
+
+
 def test_an_unwritable_model_cache_is_bad_input(tmp_path, capsys, monkeypatch):
     (tmp_path / "cache").write_text("a file\n")
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
