@@ -5,7 +5,8 @@ measures everything (see :mod:`harris_fpga.bench`), prints progress on stderr an
 tables on stdout, and writes ``DIR/bench.json`` and ``DIR/bench.md``. Board builds go to
 ``DIR/boards/<board>/``, where ``--quick`` finds them again; with ``--variants``, the variant
 matrix's go to ``DIR/variants/<n>/``. ``--sequence-only`` measures the camera sequence alone,
-into ``DIR/sequence.json``, and prints its table.
+into ``DIR/sequence.json``, and prints its table. ``python -m harris_fpga.bench.markdown
+DIR/bench.json`` prints a finished run's page again without measuring.
 
 Exit status: 0 on success; 1 if a board build failed or a simulator disagreed with the golden
 model (the files are still written, with the failure in them), or if a simulator could not run
