@@ -5,8 +5,9 @@ included (the benchmark draws every stall pattern from one seed, ``STALL_SEED``,
 runs use too), the comparison's figures derived from them at the quoted clocks, and the
 cycles of the pysim rate's band (Verilator's cycles are pysim's, cycle for cycle). Each is
 simulated again here with Verilator, in seconds once the models are cached, so a page
-generated for an older design fails. The other rows are timed, or a board build's, or minutes
-of simulation (the camera sequence's 300 frames), and are not re-derived.
+generated for an older design fails. The other rows are timed, or a board build's (the frame
+rates at fmax divide a build's measured fmax by cycles), or minutes of simulation (the camera
+sequence's 300 frames), and are not re-derived.
 
 Slow: the test run's own model cache starts empty, and the benchmark's 1920-pixel design is
 compiled for this test alone (the 320- and 640-pixel ones are the simulator tests' too).
