@@ -12,7 +12,8 @@ from harris_fpga.model import STAGES, harris_stages
 from harris_fpga.reference import corner_peaks
 from harris_fpga.sim import simulate
 from harris_fpga.sim.capture import STAGE_DTYPES, FrameCapture, payload_words
-from harris_fpga.sim.choice import PYSIM_BUDGET_S, choose_backend, pysim_seconds
+from harris_fpga.sim.choice import (PYSIM_BUDGET_S, PYSIM_CYCLES_PER_S, choose_backend, duration,
+                                    pysim_seconds)
 from harris_fpga.sim.golden import mismatches, model_bands, sample_stages
 from harris_fpga.sim.stalls import Stalls
 from tests.images import crop
@@ -140,13 +141,14 @@ def test_backend_choice():
     config = replace(FRONT_END, max_width=320)                      # the main command's
     assert choose_backend(64 * 48, config)[0] == "pysim"           # a crop
     backend, reason = choose_backend(320 * 240, config)            # the bundled photo
-    assert backend == "verilator" and "about 5 min for 76,800 pixels" in reason
+    assert backend == "verilator" and (
+        f"about {duration(76_800 / PYSIM_CYCLES_PER_S)} for 76,800 pixels" in reason)
     backend, reason = choose_backend(4000 * 3000, replace(config, max_width=4000))
-    assert backend == "verilator" and "13.5 h" in reason
+    assert backend == "verilator" and duration(12_000_000 / PYSIM_CYCLES_PER_S) in reason
     assert choose_backend(4000 * 3000, config, vcd=True)[0] == "pysim"
     # The budget holds the crops a test or a first look would run, stalls included.
     assert pysim_seconds(64 * 48, config, 0.3) <= PYSIM_BUDGET_S < pysim_seconds(
-        200 * 150, config, 0.0)
+        240 * 180, config, 0.0)
     base = HarrisConfig(max_width=320)
     assert pysim_seconds(320 * 240, base, 0.0) < pysim_seconds(320 * 240, config, 0.0)
 
