@@ -137,10 +137,16 @@ def machine():
             versions[package] = metadata.version(package)
         except metadata.PackageNotFoundError:
             versions[package] = None
-    # Other work on the machine slows every timed figure; the load says how busy it was.
-    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
     return dict(cpu=cpu, cores=os.cpu_count(), system=platform.platform(),
-                python=platform.python_version(), packages=versions, load_average_at_start=load)
+                python=platform.python_version(), packages=versions,
+                load_average_at_start=_load_average())
+
+
+def _load_average():
+    """The 1-minute load average: other work on the machine slows every timed figure, and the
+    load says how busy it was.
+    """
+    return os.getloadavg()[0] if hasattr(os, "getloadavg") else None
 
 
 def _boards(plan, boards_dir, log):
@@ -230,12 +236,15 @@ def run_bench(out_dir, plan, log):
         if "error" not in board:
             board["frame_rates"] = _board_frame_rates(board, log)
     result["boards"] = boards
-    result["variants"] = (measure_variants(Path(out_dir) / "variants", log) if plan.variants
-                          else None)
+    # The matrix's checks up front take seconds a build, its builds hours: every full run
+    # has the checks, and --variants the builds too.
+    result["variants"] = (None if plan.tiny else measure_variants(
+        Path(out_dir) / "variants", log, build=plan.variants))
     # Seconds of synthesis a board, which a --tiny run (whose figures mean nothing) skips.
     result["units"] = measure_units(log, boards=() if plan.tiny else ("icebreaker",))
     result["video_modes"] = {f"{w}x{h}": dict(total=[t[0], t[1]], standard=t[2])
                              for (w, h), t in VIDEO_MODES.items()}
     result["comparison"] = _comparison(result["throughput"], boards)
     result["wall_s"] = time.perf_counter() - started
+    result["load_average_at_end"] = _load_average()
     return result

@@ -2,7 +2,7 @@
 
 Yosys maps an ECP5 ``*`` to a ``MULT18X18D`` with no register, and a memory to a ``DP16KD``
 whose output register is off: it infers neither. At 150 MHz both are too slow that way (the
-DP16KD's unregistered output alone takes 5.8 ns of the 6.7), so the ULX3S build instantiates
+DP16KD's unregistered output alone takes most of the clock period), so the ULX3S build instantiates
 them here, with the registers on, in the shapes the core's
 :class:`~harris_fpga.gateware.multiplier.PipelinedMultiplier` and
 :class:`~harris_fpga.gateware.line_memory.LineMemory` define, each with its latency: the
@@ -127,7 +127,7 @@ class ECP5DistributedFIFO(Elaboratable, FIFOInterface):
     distributed RAM and its flags in flip-flops.
 
     Left to itself, Yosys puts a 256-byte queue in a block RAM and merges the register that
-    reads it into the block's read, whose unregistered output (5.8 ns) then feeds the logic
+    reads it into the block's read, whose slow unregistered output then feeds the logic
     behind it; the distributed RAM's read is a few LUT levels, and the register after it
     (flip-flops) keeps them off the logic that takes each byte, such as the frame parser's
     sync-word comparisons. Whether the storage is full or empty is kept in flip-flops, set
