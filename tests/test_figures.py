@@ -57,9 +57,6 @@ NOT_MEASURED = {
     ("harris_fpga/boards/icebreaker.py", "48 MHz"): "the iCEBreaker's target clock",
     ("harris_fpga/boards/ulx3s.py", "150 MHz"): "the ULX3S's target clock",
     ("harris_fpga/boards/fabrics.py", "150 MHz"): "the ULX3S's target clock",
-    ("harris_fpga/serial/parser.py", "48 MHz"): "the iCEBreaker's target clock",
-    ("harris_fpga/serial/serializer.py", "48 MHz"): "the iCEBreaker's target clock",
-    ("harris_fpga/serial/serializer.py", "150 MHz"): "the ULX3S's target clock",
     ("harris_fpga/bitstream/ecp5.py", "150 MHz"): "the ULX3S's target clock",
     # Option values and defaults.
     ("README.md", "90 s"): "the engine choice's limit, harris_fpga.sim.choice.PYSIM_BUDGET_S",

@@ -14,6 +14,7 @@ import statistics
 import sys
 from pathlib import Path
 
+from ..cli_parser import OneLineParser
 from ..reference import PEAKS, TOLERANCE
 from .boards import RESOURCES
 from .references import CV_SUBPIX_WINDOW, SUBPIX_WINDOW
@@ -478,10 +479,8 @@ def render_file(path):
 
 def main(argv=None):
     """Print the page of a finished run; returns the exit status."""
-    from ..bitstream.options import BoardParser
     prog = "python -m harris_fpga.bench.markdown"
-    # Its errors are one line, as the other command lines' are.
-    parser = BoardParser(prog=prog, description=(
+    parser = OneLineParser(prog=prog, description=(
         "Print the performance page of a finished benchmark run from its bench.json, without "
         "measuring anything."))
     parser.add_argument("bench_json", metavar="DIR/bench.json")
