@@ -20,7 +20,7 @@ from ..cli_parser import OneLineParser
 from ..config import HarrisConfig
 
 __all__ = ["BOARDS", "REPORT_FIELDS", "RESOURCES", "VARIANTS", "Variant", "build_board",
-           "build_variant", "load_reports", "log_cause", "measure_variants"]
+           "build_variant", "load_reports", "log_cause", "measure_variants", "nested_report"]
 
 #: Board name -> the module that builds it.
 BOARDS = {"icebreaker": "harris_fpga.boards.icebreaker", "ulx3s": "harris_fpga.boards.ulx3s"}
@@ -69,7 +69,7 @@ def log_cause(log_path):
     return (errors or [line for line in lines if line] or ["no output"])[-1]
 
 
-def _nested(report):
+def nested_report(report):
     """``report`` with its configuration under ``config``, as builds write it, also when it
     was written with the parameters flat (those left out then at their defaults).
     """
@@ -84,7 +84,7 @@ def _read_report(path):
     try:
         report = json.loads(Path(path).read_text())
         if isinstance(report, dict):
-            report = _nested(report)
+            report = nested_report(report)
             HarrisConfig.from_json(report.get("config", {}))
     except (OSError, TypeError, ValueError) as e:
         return dict(board=Path(path).parent.name, error=f"cannot read {path}: {e}")

@@ -16,7 +16,7 @@ from pathlib import Path
 
 from ..cli_parser import OneLineParser
 from ..reference import PEAKS, TOLERANCE
-from .boards import RESOURCES
+from .boards import RESOURCES, nested_report
 from .references import CV_SUBPIX_WINDOW, SUBPIX_WINDOW
 
 __all__ = ["render", "render_file", "variants_table", "main"]
@@ -471,6 +471,9 @@ def render_file(path):
     if not isinstance(bench, dict) or bench.get("schema_version") != SCHEMA_VERSION:
         raise ValueError(f"{path} is not a bench.json of schema version {SCHEMA_VERSION}")
     try:
+        # A run's boards as its builds wrote their reports, flat in runs of before the
+        # configuration went under ``config``.
+        bench["boards"] = [nested_report(b) for b in bench["boards"]]
         return render(bench, boards_dir=str(path.parent / "boards"))
     except (KeyError, TypeError, IndexError, ValueError) as e:
         raise ValueError(f"{path} lacks a figure the page needs "
