@@ -5,8 +5,7 @@ second home for it, which goes stale with the next run. So:
 
 - **Where**: README.md and docs/cli.md (the README's option details), outside code (inline
   code spans and fenced blocks hold commands, option values and what a command prints); and
-  the docstrings and comments of ``harris_fpga/``, outside code spans, except
-  ``harris_fpga/gateware/``, whose comments are being rewritten apart. docs/timing.md keeps
+  the docstrings and comments of ``harris_fpga/``, outside code spans. docs/timing.md keeps
   its measured history in an appendix and is not scanned.
 - **A measured figure** is a number followed by a unit of time, frequency, rate, memory or
   resources (:data:`UNITS`: MHz, ns, ms, s, min, cycles, cycles/s, px/s, pixels/s, fps, %,
@@ -35,7 +34,6 @@ from tests.bench.page import PAGE, number, sections, table_rows
 
 ROOT = Path(__file__).resolve().parent.parent
 DOCS = ("README.md", "docs/cli.md")
-SKIPPED = ("harris_fpga/gateware/",)
 
 UNITS = ("GHz", "MHz", "kHz", "ns", "µs", "us", "ms", "s", "seconds", "second", "min",
          "minutes", "minute", "h", "hours", "hour", "cycles per CPU second",
@@ -58,6 +56,11 @@ NOT_MEASURED = {
     ("harris_fpga/boards/ulx3s.py", "150 MHz"): "the ULX3S's target clock",
     ("harris_fpga/boards/fabrics.py", "150 MHz"): "the ULX3S's target clock",
     ("harris_fpga/bitstream/ecp5.py", "150 MHz"): "the ULX3S's target clock",
+    ("harris_fpga/gateware/arith.py", "150 MHz"): "the ULX3S's target clock",
+    ("harris_fpga/gateware/fabric.py", "5.8 ns"): "the DP16KD's clock-to-output, Lattice's "
+                                                 "delay tables as nextpnr-ecp5 has them",
+    ("harris_fpga/gateware/line_memory.py", "5.8 ns"): "the DP16KD's clock-to-output, "
+                                                      "Lattice's delay tables",
     # Option values and defaults.
     ("README.md", "90 s"): "the engine choice's limit, harris_fpga.sim.choice.PYSIM_BUDGET_S",
     ("docs/cli.md", "90 s"): "the engine choice's limit, harris_fpga.sim.choice.PYSIM_BUDGET_S",
@@ -118,9 +121,8 @@ def _texts():
         yield name, 1, (ROOT / name).read_text(encoding="utf-8")
     for path in sorted((ROOT / "harris_fpga").rglob("*.py")):
         name = path.relative_to(ROOT).as_posix()
-        if not name.startswith(SKIPPED):
-            for line, text in _python_texts(path):
-                yield name, line, text
+        for line, text in _python_texts(path):
+            yield name, line, text
 
 
 def figures():

@@ -1,8 +1,8 @@
 """Multiplier-free arithmetic: constant products as shifted terms, summed a few per clock.
 
 A sum of many terms is a tree of carry chains. Yosys adds three terms with one carry chain
-behind a row of full adders (one LUT deep), which takes about 5 ns on an ECP5-6 at 28 bits,
-against 3.5 ns for two terms; a second carry chain in the same clock would not fit 150 MHz.
+behind a row of full adders (one LUT deep), a LUT's delay more than two terms take; a second
+carry chain in the same clock would not fit 150 MHz.
 So :func:`sum_stages` adds up to three terms per registered stage: n terms take ⌈log3 n⌉
 clocks. Every partial sum of a group lies within the bound of the group's total when that
 bound is the sum of the terms' magnitudes, as here, so one shape serves every level.

@@ -80,8 +80,8 @@ class Fabric:
     flip-flops of their own (:class:`~.line_memory.RegisteredInputs`), a clock later: with
     8 corners a cell a bank's word spans 24 ECP5 block RAMs across the device, which the
     choice of the side that owns the bank reaches only from flip-flops within the clock. A
-    fabric whose banks fit a few block RAMs near each other saves the clock and about 900
-    flip-flops.
+    fabric whose banks fit a few block RAMs near each other saves the clock and a flip-flop
+    for each bit of every bank's address, data and enables.
     """
 
     receive_buffer: Callable = SyncFIFOBuffered
