@@ -21,7 +21,7 @@ import rerun as rr
 from PIL import Image
 
 from harris_fpga import outputs
-from harris_fpga.sim import cli
+from harris_fpga.sim import choice, cli
 from harris_fpga.config import HarrisConfig
 from harris_fpga.image import default_image_path, load_gray
 from harris_fpga.config import FRONT_END
@@ -152,10 +152,12 @@ def test_pysim_options(tmp_path, capsys, monkeypatch):
                                 "--seed", 7, "--vcd", vcd, "--backend", "pysim",
                                 "--save-rrd", rrd], capsys)
     assert code == 0, stderr
-    assert "backend: pysim, as asked: about 3 s for 384 pixels" in stdout
-    assert rrd.is_file() and sorted(os.listdir(out)) == sorted(OUTPUT_FILES)
     # A threshold alone turns the budget off.
     config = replace(FRONT_END, max_width=64, threshold=20000, budget=0)
+    # The estimate at the engine choice's measured rate, 384 pixels under stalls of 0.3.
+    estimate = choice.duration(choice.pysim_seconds(384, config, 0.3))
+    assert f"backend: pysim, as asked: about {estimate} for 384 pixels" in stdout
+    assert rrd.is_file() and sorted(os.listdir(out)) == sorted(OUTPUT_FILES)
     assert "threshold 20000 fixed" in stdout
     report = check_outputs(out, small, config, "pysim")
     assert report["cycles_per_pixel"] > 1.3           # bubbles and back-pressure cost cycles
