@@ -122,8 +122,8 @@ def from_args(args, defaults):
     """The configuration the options in ``args`` ask for: ``defaults`` with the options given.
 
     ``--threshold`` without ``--budget`` is a fixed threshold, the budget off. ``--per-cell``
-    with ``--cell 0`` is kept, unused, as a board's fit offers ``--cell 0`` beside the options
-    given.
+    and ``--all-maxima`` need a grid: given where the configuration has none, they would be
+    silently unused.
 
     Raises
     ------
@@ -133,10 +133,14 @@ def from_args(args, defaults):
     values = {name: getattr(args, name) for name in given_options(args)}
     if "threshold" in values and "budget" not in values:
         values["budget"] = 0
-    if "cell" in values and values["cell"] is None and values.get("all_maxima"):
-        raise ConfigError(f"--all-maxima needs a grid to bypass: without one (--cell "
-                          f"{NO_GRID}) every local maximum is emitted already")
     try:
-        return replace(defaults, **values)
+        config = replace(defaults, **values)
     except (TypeError, ValueError) as e:
         raise ConfigError(str(e)) from None
+    if config.cell is None and values.get("all_maxima"):
+        raise ConfigError(f"--all-maxima needs a grid to bypass: without one (--cell "
+                          f"{NO_GRID}) every local maximum is emitted already")
+    if config.cell is None and "per_cell" in values:
+        raise ConfigError(f"--per-cell needs a grid: without one (--cell {NO_GRID}) no cell "
+                          f"keeps corners; leave --per-cell out")
+    return config

@@ -30,7 +30,7 @@ from tqdm import tqdm
 from ..cli_signals import CUT_SHORT, cut_short
 from ..cli_parser import OneLineParser
 from ..config import FRONT_END, RUN_TIME
-from ..config_args import add_config_arguments, from_args
+from ..config_args import add_config_arguments, from_args, given_options
 from ..image import ImageError, load_gray
 from ..model import harris_frames, primed_threshold
 from ..outputs import OutputDir, OutputError, corners_csv, overlay_image, written_so_far
@@ -53,6 +53,10 @@ MIN_BAUD, MAX_BAUD = 300, 12_000_000
 SIM_CYCLES_PER_S = 3000
 
 
+#: The hardware options of the simulated board; a real board's hardware is its bitstream's.
+SIM_HARDWARE = ("gaussian", "max_width", "cell", "per_cell")
+
+
 def _arguments():
     parser = OneLineParser(prog="python -m harris_fpga.link",
                            description="Send an image to the Harris detector over a UART (a "
@@ -73,7 +77,7 @@ def _arguments():
                              f"%(default)s)")
     parser.add_argument("--timeout", type=float, default=5.0,
                         help="seconds of silence from the board before giving up (default 5)")
-    add_config_arguments(parser, FRONT_END, ("gaussian", "max_width", "cell", "per_cell"),
+    add_config_arguments(parser, FRONT_END, SIM_HARDWARE,
                          shown={"max_width": "the image's width"}, prefix="with --sim: ")
     return parser
 
@@ -91,6 +95,15 @@ def _frames(args, asked, gray, design):
     first = design.at(threshold=asked.threshold, budget=budget, all_maxima=asked.all_maxima)
     primed = first.at(threshold=primed_threshold(gray, first), budget=0)
     return [primed] + [first] * (args.frames - 1)
+
+
+def _unused_on(board, asked):
+    """What the board's hardware makes of run-time options it has no unit for, a line each."""
+    if asked.budget and not board.budget_unit:
+        yield (f"the board has no budget unit: --budget {asked.budget} is not used, the "
+               f"threshold stays {asked.threshold}")
+    if asked.all_maxima and board.cell is None:
+        yield "the board has no grid: every local maximum is emitted, as --all-maxima asks"
 
 
 def _encode(gray, config):
@@ -162,6 +175,8 @@ def _run_serial(args, asked, gray):
         if width > board.max_width:
             raise ValueError(f"the image is {width} pixels wide; the board holds "
                              f"{board.max_width}")
+        for unused in _unused_on(board, asked):
+            print(f"note: {unused}", file=sys.stderr)
         configs = _frames(args, asked, gray, board)
         frames, seconds, received = [], 0.0, 0
         for config in configs:
@@ -196,6 +211,11 @@ def _main(parser, args, out):
         return _fail(parser, f"--baud must be in {MIN_BAUD}..{MAX_BAUD}, not {args.baud}")
     if not (math.isfinite(args.timeout) and args.timeout > 0):
         return _fail(parser, f"--timeout must be a positive number of seconds, not {args.timeout}")
+    hardware = sorted(given_options(args) & set(SIM_HARDWARE))
+    if hardware and not args.sim:
+        flags = ", ".join(f"--{name.replace('_', '-')}" for name in hardware)
+        return _fail(parser, f"{flags}: only with --sim; a board's hardware is its bitstream's, "
+                             f"which the board reports")
     try:
         out.check()
     except OutputError as e:

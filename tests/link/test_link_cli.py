@@ -104,7 +104,7 @@ def test_sim_outputs_match_the_model(crop, tmp_path, capsys):
                           budget_unit=True)
     # One frame: sent with the threshold the budget picks after seeing the image once.
     primed = primed_threshold(gray, design.at(budget=12))
-    config = HarrisConfig(**report["config"])
+    config = HarrisConfig.from_json(report["config"])
     assert config == design.at(threshold=primed)
     assert report["config"]["k"] == "13/256" and report["thresholds"] == [primed]
     assert report["bit_exact"] is True
@@ -127,13 +127,30 @@ def test_serial_path_against_a_software_board(crop, tmp_path, capsys):
     assert code == 0, io.err
     assert board.frames == 4   # the probe, then the image three times
     report = json.loads((out / "report.json").read_text())
-    assert HarrisConfig(**report["config"]) == design.at(budget=9)
+    assert HarrisConfig.from_json(report["config"]) == design.at(budget=9)
     # The first frame starts where the budget would, the others let the board's budget act.
     assert report["thresholds"][0] == primed_threshold(gray, design.at(budget=9))
     assert report["thresholds"][1:] == [report["thresholds"][0]] * 2
     assert report["frames"] == 3 and report["bit_exact"] is True
     assert report["link"]["mode"] == "serial"
     assert "frames/s over the link" in io.out
+
+
+def test_options_a_board_has_no_unit_for_are_said_to_be_unused(crop, tmp_path, capsys):
+    # The iCEBreaker's build: no budget unit, no grid.
+    _, path = crop
+    design = HarrisConfig(max_width=64, gaussian=3)
+    board = SoftwareBoard(design)
+    code, io = _run(["--port", board.url, path, "--out", tmp_path / "out", "--budget", "9",
+                     "--threshold", "40", "--all-maxima"], capsys)
+    assert code == 0, io.err
+    assert ("note: the board has no budget unit: --budget 9 is not used, the threshold "
+            "stays 40") in io.err.splitlines()
+    assert ("note: the board has no grid: every local maximum is emitted, as --all-maxima "
+            "asks") in io.err.splitlines()
+    report = json.loads((tmp_path / "out" / "report.json").read_text())
+    assert report["thresholds"] == [40]          # fixed: the board has no budget to act
+    assert report["bit_exact"] is True
 
 
 def test_serial_refuses_an_image_wider_than_the_board(crop, tmp_path, capsys):
@@ -184,6 +201,8 @@ def test_a_board_announcing_what_no_build_has_is_its_fault(announce, says, crop,
     (lambda p, t: ["--sim", p, "--per-cell", "17"], "argument --per-cell: must be in 1..16"),
     (lambda p, t: ["--sim", p, "--cell", "0", "--all-maxima"], "--all-maxima needs a grid"),
     (lambda p, t: ["--port", t / "no-such-tty", p], "cannot use"),
+    (lambda p, t: ["--port", t / "no-such-tty", p, "--cell", "4", "--gaussian", "5"],
+     "--cell, --gaussian: only with --sim; a board's hardware is its bitstream's"),
     (lambda p, t: [p], "one of the arguments --port --sim is required"),
     (lambda p, t: ["--sim", p, "--timeout", "nan"], "--timeout must be a positive number"),
     (lambda p, t: ["--sim", p, "--timeout", "inf"], "--timeout must be a positive number"),
@@ -294,7 +313,7 @@ def _check_link_outputs(out, gray):
     assert sorted(os.listdir(out)) == LINK_FILES
     report = json.loads((out / "report.json").read_text())
     assert report["bit_exact"] is True and sorted(report["files"]) == LINK_FILES
-    expected = harris_sequence([(gray, HarrisConfig(**report["config"]))])[0]["corners"]
+    expected = harris_sequence([(gray, HarrisConfig.from_json(report["config"]))])[0]["corners"]
     assert len(expected) > 0
     np.testing.assert_array_equal(read_corners_csv((out / "corners.csv").read_text()), expected)
 

@@ -100,7 +100,7 @@ def check_outputs(out, image, config, backend):
     np.testing.assert_array_equal(records, want_corners)
     report = json.loads((out / "report.json").read_text())
     h, w = gray.shape
-    assert HarrisConfig(**report["config"]) == config
+    assert HarrisConfig.from_json(report["config"]) == config
     assert (report["width"], report["height"], report["pixels"]) == (w, h, w * h)
     assert report["backend"] == backend and report["bit_exact"] is True
     assert report["corners"] == len(want_corners)
@@ -308,6 +308,7 @@ BAD = [
     (["--cell", "1"], "must be 0 (no grid) or in 2..4096, not 1"),
     (["--per-cell", "17"], "--per-cell"),
     (["--cell", "0", "--all-maxima"], "--all-maxima needs a grid"),
+    (["--cell", "0", "--per-cell", "2"], "--per-cell needs a grid"),
     (["--gaussian", "4"], "--gaussian"),
     (["--stall", "1"], "--stall"),
     (["--stall", "nan"], "--stall"),
