@@ -27,7 +27,7 @@ from amaranth.hdl import Elaboratable, UnusedElaboratable
 from ..config import HarrisConfig
 from ..config_args import HARDWARE_OPTIONS, ConfigError, from_args, given_options
 from ..outputs import temporary_sibling
-from .estimate import Needs, shortfall_text
+from .estimate import Needs, platform_family, shortfall_text
 from .fit import Fitter
 from .netlist import read_netlist, unregistered_dsps
 from .options import BoardDefaults, board_parser
@@ -55,16 +55,6 @@ YOSYS_QUIET = ("-w", "Ignoring.boxed.module.*abc9_flop")
 def _say(line):
     """Progress goes out at once, also when stdout is a file or a pipe."""
     print(line, flush=True)
-
-
-def platform_family(platform):
-    """A platform's FPGA family as Yosys's synthesis and the report readers name it:
-    ``"ice40"`` or ``"ecp5"``.
-    """
-    family = str(getattr(platform, "family", "")).lower()
-    if family not in ("ice40", "ecp5"):
-        raise ValueError(f"No iCE40 or ECP5 flow for the platform {platform!r}")
-    return family
 
 
 def _write_json_atomic(path, obj):

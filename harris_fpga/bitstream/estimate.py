@@ -35,7 +35,7 @@ from amaranth.hdl import Fragment, Instance, MemoryInstance, Shape
 from amaranth.hdl import _ast
 
 __all__ = ["Capacity", "Needs", "DEVICES", "BLOCK_RAM_SHAPES", "DSP_WIDTH", "LUT_MODEL",
-           "ROUGH", "Shortfall", "block_rams", "listed", "needs", "shortfalls",
+           "ROUGH", "Shortfall", "block_rams", "listed", "needs", "platform_family", "shortfalls",
            "shortfall_text"]
 
 
@@ -102,6 +102,16 @@ class Needs(NamedTuple):
     brams: int
     dsps: int
     rough: float
+
+
+def platform_family(platform):
+    """A platform's FPGA family as Yosys's synthesis and the report readers name it:
+    ``"ice40"`` or ``"ecp5"``.
+    """
+    family = str(getattr(platform, "family", "")).lower()
+    if family not in ("ice40", "ecp5"):
+        raise ValueError(f"No iCE40 or ECP5 flow for the platform {platform!r}")
+    return family
 
 
 def block_rams(width, depth, family):
@@ -187,16 +197,16 @@ class _Count:
             self.lut_ram += 2 * math.ceil(width / 4) * math.ceil(depth / 16)
 
 
-def needs(design, platform, *, family, synth_opts=()):
-    """What ``design`` needs of a ``family`` device, synthesised with ``synth_opts``.
+def needs(design, platform, *, synth_opts=()):
+    """What ``design`` needs of a device of ``platform``'s family, synthesised with
+    ``synth_opts``.
 
     Parameters
     ----------
     design : Elaboratable
         Elaborated here, for ``platform``: a board's whole top-level, built afresh for this.
     platform : amaranth.build.Platform
-    family : str
-        ``"ice40"`` or ``"ecp5"``.
+        An iCE40 or ECP5 one (:func:`platform_family`).
     synth_opts : sequence of str
         The ``synth_*`` options: without ``-dsp`` the iCE40 maps no product to a DSP block.
 
@@ -204,6 +214,7 @@ def needs(design, platform, *, family, synth_opts=()):
     -------
     Needs
     """
+    family = platform_family(platform)
     count = _Count(family, dsp_products=family == "ecp5" or "-dsp" in synth_opts)
     count.fragment(Fragment.get(design, platform))
     base, per_ff = LUT_MODEL[family]

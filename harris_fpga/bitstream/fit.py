@@ -69,8 +69,7 @@ class Fitter:
             platform, top, _, _ = self._make_top(argparse.Namespace(**vars(self._args)
                                                                     | options))
             self.device = platform.device
-            self._needs[key] = needs(top, platform, family=platform.family.lower(),
-                                     synth_opts=self._synth_opts)
+            self._needs[key] = needs(top, platform, synth_opts=self._synth_opts)
         return self._needs[key]
 
     def short(self, options: dict, *, surely: bool = True) -> list:

@@ -30,14 +30,17 @@ class Fabric:
     TypeError
         If a field has the wrong type.
     ValueError
-        If ``dsp_multipliers`` is negative.
+        If ``dsp_multipliers`` is negative, or the multiplier's latency is not
+        :class:`~.multiplier.PipelinedMultiplier`'s.
     """
 
     multiplier: Callable = PipelinedMultiplier
     """Makes each DSP multiplier, with :class:`~.multiplier.PipelinedMultiplier`'s ports and
-    latency. That class is ``*`` between registers, which synthesis that folds registers into
-    its DSP blocks (the iCE40's SB_MAC16) maps whole; a fabric whose synthesis does not (Yosys
-    maps an ECP5 ``*`` to a MULT18X18D without its registers) instantiates its block with them.
+    latency (checked here: the stages carry their other fields beside the product for that
+    many clocks, as long as the logic squares take). That class is ``*`` between registers,
+    which synthesis that folds registers into its DSP blocks (the iCE40's SB_MAC16) maps
+    whole; a fabric whose synthesis does not (Yosys maps an ECP5 ``*`` to a MULT18X18D without
+    its registers) instantiates its block with them.
     """
 
     line_memory: Callable = LineMemory
@@ -96,6 +99,10 @@ class Fabric:
             if not callable(getattr(self, name)):
                 raise TypeError(f"{name} must be a class or a factory, "
                                 f"not {getattr(self, name)!r}")
+        latency = getattr(self.multiplier, "latency", None)
+        if latency != PipelinedMultiplier.latency:
+            raise ValueError(f"Multiplier latency must be {PipelinedMultiplier.latency}, not "
+                             f"{latency!r}")
         dsps = self.dsp_multipliers
         if dsps is not None and (not isinstance(dsps, int) or isinstance(dsps, bool)):
             raise TypeError(f"dsp_multipliers must be an integer or None, not {dsps!r}")

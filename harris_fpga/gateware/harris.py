@@ -60,9 +60,6 @@ class HarrisExtractor(Stage):
         check_layout(input_layout, {"gxx": fx.G_DIAG, "gyy": fx.G_DIAG, "gxy": fx.G_CROSS,
                                     "taps": taps_layout("gxx", taps)})
         check_fabric(fabric)
-        latency = getattr(fabric.multiplier, "latency", None)
-        if latency != 2:
-            raise ValueError(f"Multiplier latency must be 2, not {latency!r}")
         self._config = config
         self._fabric = fabric
         carried = taps_layout("score", taps)

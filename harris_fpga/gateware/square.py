@@ -137,10 +137,6 @@ class Square(Stage):
         if not isinstance(taps, bool):
             raise TypeError(f"Taps must be a bool, not {taps!r}")
         check_fabric(fabric)
-        latency = getattr(fabric.multiplier, "latency", None)
-        if latency != LogicSquare.latency:
-            raise ValueError(f"Multiplier latency must be {LogicSquare.latency}, not "
-                             f"{latency!r}")
         check_layout(input_layout, {
             "ix": data.ArrayLayout(fx.GRAD, rows), "iy": data.ArrayLayout(fx.GRAD, rows),
             "row_ok": unsigned(rows), "taps": taps_layout("ix", taps)})

@@ -41,6 +41,10 @@ class StreamBuffer(Stage):
         Makes the lines (:attr:`~.fabric.Fabric.line_memory`, whose latency the buffer
         follows) and says where each column is written back from
         (:attr:`~.fabric.Fabric.line_write_from_register`).
+    write_from_register : bool or None
+        Where each column is written back from, for this buffer: None takes the fabric's
+        choice; True for a buffer whose lines span so many block RAMs that every fabric needs
+        the register.
 
     Attributes
     ----------
@@ -52,7 +56,8 @@ class StreamBuffer(Stage):
         image read as zero and have ``row_ok`` clear.
     """
 
-    def __init__(self, shape, *, rows, max_width, lag=None, gated=True, fabric=Fabric()):
+    def __init__(self, shape, *, rows, max_width, lag=None, gated=True, fabric=Fabric(),
+                 write_from_register=None):
         check_shape(shape)
         if not isinstance(rows, int):
             raise TypeError(f"Row count must be an integer, not {rows!r}")
@@ -70,8 +75,13 @@ class StreamBuffer(Stage):
         if not isinstance(gated, bool):
             raise TypeError(f"Gated must be a bool, not {gated!r}")
         check_fabric(fabric)
+        if write_from_register is not None and not isinstance(write_from_register, bool):
+            raise TypeError(f"Write from register must be a bool or None, not "
+                            f"{write_from_register!r}")
         self._gated = gated
         self._fabric = fabric
+        self._from_register = (fabric.line_write_from_register if write_from_register is None
+                               else write_from_register)
         self._shape = shape
         self._rows = rows
         self._lag = lag
@@ -98,6 +108,11 @@ class StreamBuffer(Stage):
     def max_width(self):
         """Longest line held."""
         return self._max_width
+
+    @property
+    def write_from_register(self):
+        """Whether each column is written back from the output register."""
+        return self._from_register
 
     @property
     def gated(self):
@@ -185,7 +200,7 @@ class StreamBuffer(Stage):
         col = self.o.payload.value.col
         m.d.comb += [just_ahead.live.eq(out_live), just_ahead.x.eq(out_x),
                      just_ahead.word.eq(Cat(*(col[k] for k in range(1, n))))]
-        from_register = self._fabric.line_write_from_register
+        from_register = self._from_register
         reach = lat + 1 if from_register else lat   # pixels whose writes a read misses
         ahead = [just_ahead] + [Signal(written, name=f"ahead{d}") for d in range(2, reach + 1)]
         here = items[lat]

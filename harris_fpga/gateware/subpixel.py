@@ -1,7 +1,5 @@
 """Sub-pixel refinement: the centroid of the scores around each pixel, per axis."""
 
-from dataclasses import replace
-
 from amaranth.hdl import Module, Mux, Signal, unsigned
 from amaranth.lib import data, wiring
 
@@ -87,7 +85,7 @@ class SubPixel(Stage):
         # register, so that a read does not cross the device through the forwarding into
         # another block's write in one clock.
         self._lines = StreamBuffer(input_layout, rows=_SIZE, max_width=max_width, gated=gated,
-                                   fabric=replace(fabric, line_write_from_register=True))
+                                   fabric=fabric, write_from_register=True)
         self._taps = input_layout["taps"].shape
         super().__init__(input_layout, data.StructLayout({
             "score": fx.SCORE, "dx": fx.OFFSET, "dy": fx.OFFSET, "taps": self._taps}))

@@ -44,7 +44,7 @@ def test_block_rams_per_geometry(family, width, depth, blocks):
 def _board_needs(name, **options):
     board = BOARDS[name]
     platform, top, _, _ = board.make_top(board_args(name, **options))
-    return needs(top, platform, family=platform.family.lower(), synth_opts=board.SYNTH_OPTS)
+    return needs(top, platform, synth_opts=board.SYNTH_OPTS)
 
 
 def test_estimate_matches_yosys_on_an_ice40_grid(tmp_path):

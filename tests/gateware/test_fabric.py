@@ -10,6 +10,7 @@ from harris_fpga.boards.fabrics import ECP5, ICE40_UP5K
 from harris_fpga.gateware.fabric import Fabric
 from harris_fpga.gateware.line_memory import LineMemory
 from harris_fpga.gateware.multiplier import PipelinedMultiplier
+from harris_fpga.gateware.square import LogicSquare
 
 
 def test_generic_fabric_needs_nothing_special():
@@ -58,3 +59,15 @@ def test_init_wrong_choice(name):
 def test_init_wrong_dsp_multipliers(dsps, error, message):
     with pytest.raises(error, match=message):
         Fabric(dsp_multipliers=dsps)
+
+
+class _FastMultiplier(PipelinedMultiplier):
+    latency = 1
+
+
+def test_init_wrong_multiplier_latency():
+    # Every stage carries its other fields beside a product for the multiplier's clocks, as
+    # long as a logic square takes.
+    with pytest.raises(ValueError, match="Multiplier latency must be 2, not 1"):
+        Fabric(multiplier=_FastMultiplier)
+    assert LogicSquare.latency == PipelinedMultiplier.latency

@@ -25,11 +25,14 @@ def expected_columns(img, rows, lag=None):
 
 
 def run_frames(frames, rows, max_width, stall=0.0, seed=0, latency=1, lag=None, gated=True,
-               from_register=False):
+               from_register=False, per_buffer=False):
+    """``from_register`` as the fabric's choice, or with ``per_buffer`` as the buffer's own
+    over a fabric that chooses otherwise.
+    """
     fabric = Fabric(line_memory=partial(LineMemory, latency=latency),
-                    line_write_from_register=from_register)
+                    line_write_from_register=from_register != per_buffer)
     dut = StreamBuffer(unsigned(8), rows=rows, max_width=max_width, lag=lag, gated=gated,
-                       fabric=fabric)
+                       fabric=fabric, write_from_register=from_register if per_buffer else None)
     payloads = [p for f in frames for p in frame_payloads(f.tolist())]
     if gated:
         return run_unit(dut, payloads, len(payloads), stall=stall, seed=seed)
@@ -149,8 +152,26 @@ def test_init_wrong_fabric():
         StreamBuffer(unsigned(8), rows=3, max_width=4, fabric=True)
 
 
+def test_init_wrong_write_from_register():
+    with pytest.raises(TypeError, match="Write from register must be a bool or None, not 1"):
+        StreamBuffer(unsigned(8), rows=3, max_width=4, write_from_register=1)
+
+
+@pytest.mark.parametrize("from_register", [False, True])
+def test_a_buffer_writes_from_where_it_is_told_whatever_the_fabric(from_register):
+    # The sub-pixel unit's six lines write from the register on every fabric.
+    rng = np.random.default_rng(5)
+    frames = [rng.integers(0, 256, (5, 7), dtype=np.uint8) for _ in range(2)]
+    out = run_frames(frames, 5, 7, stall=0.3, latency=2, from_register=from_register,
+                     per_buffer=True)
+    check(out, frames, 5)
+
+
 def test_properties():
     fabric = Fabric(line_write_from_register=True)
     dut = StreamBuffer(unsigned(8), rows=5, max_width=9, fabric=fabric)
     assert (dut.shape, dut.rows, dut.lag, dut.max_width, dut.gated, dut.fabric) == (
         unsigned(8), 5, 2, 9, True, fabric)
+    assert dut.write_from_register is True
+    assert StreamBuffer(unsigned(8), rows=5, max_width=9, fabric=fabric,
+                        write_from_register=False).write_from_register is False
