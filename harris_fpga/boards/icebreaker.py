@@ -23,9 +23,10 @@ from .fabrics import ICE40_UP5K
 
 #: Defaults: 1024-pixel lines, the 3×3 window, 3 Mbaud (the FT2232H runs it reliably) and a
 #: 48 MHz core clock (12 MHz × 4, an exact 16 clocks per bit). The build tries the seeds in
-#: turn until one meets timing, the one that met it last first: with nearly every logic cell
-#: used, each seed stops on another path, so the others are there for a changed netlist
-#: (the performance page gives the build's fmax, docs/timing.md each seed's). 48 MHz carries
+#: turn until one meets timing, in the order written here, the last to meet first: with
+#: nearly every logic cell used, each seed stops on another path, so the others are there
+#: for a changed netlist (the performance page gives the build's fmax, docs/timing.md each
+#: seed's). 48 MHz carries
 #: 800×600 at 60 frames/s with VESA blanking (a 40 MHz pixel clock) and 640×480 at 60
 #: (25.175 MHz).
 #: 1024 rather than 640: the line buffers then fill their block RAMs exactly, so no read-data

@@ -35,8 +35,8 @@ DEFAULT_VARIANT = "85F"
 #: clock (an exact 50 clocks per bit), the first above 1080p60's 148.5 MHz with CEA-861
 #: blanking that is a whole number of clocks per bit. With the front-end units all built
 #: (32-pixel cells of 8 corners, sub-pixel centroids, budget) the build tries the seeds in
-#: turn until one meets timing, the one that met it last first (the performance page gives the
-#: build's fmax, docs/timing.md each seed's).
+#: turn until one meets timing, in the order written here, the last to meet first (the
+#: performance page gives the build's fmax, docs/timing.md each seed's).
 #: They are the 85F's: a variant they do not fit builds the largest configuration that does
 #: (:mod:`harris_fpga.bitstream.fit`).
 DEFAULTS = BoardDefaults(config=HarrisConfig(max_width=1920, gaussian=5, cell=32, per_cell=8,

@@ -40,7 +40,8 @@ class HarrisDetector(wiring.Component):
         the model's defaults, the hardware takes the ports.
     fabric : Fabric
         How the FPGA's fabric builds it (:class:`~.fabric.Fabric`: its multipliers and
-        memories, its DSP limit, the registers it needs), passed to every stage; the corners
+        memories, its DSP limit, the registers it needs), passed to every stage with a memory,
+        a multiplier or a window; the corners
         are the same on every fabric, their cycles follow its latencies. ``Fabric()``, the
         default, is the generic one.
     taps : bool

@@ -3,9 +3,10 @@
 The stages are written once; where one fabric builds a part better another way (its own DSP
 and block RAM primitives, fewer DSP blocks than the detector has multipliers, a register that
 only a large or slow device needs), the choice is a field of :class:`Fabric`, and the value
-goes, as one argument, to :class:`~.core.HarrisDetector` and from there to every stage. The
-latency of each part follows from the value before elaboration, so a simulation given a
-board's fabric moves cycle for cycle as that board's build. The boards' values are the board
+goes, as one argument, to :class:`~.core.HarrisDetector` and from there to every stage with a
+memory, a multiplier or a window. The latency of each part follows from the value before
+elaboration, so a simulation given a board's fabric moves cycle for cycle as that board's
+build. The boards' values are the board
 layer's (:mod:`harris_fpga.boards.fabrics`); nothing here imports board code.
 """
 

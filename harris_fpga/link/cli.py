@@ -49,7 +49,8 @@ MAX_FRAMES = 1000
 MIN_BAUD, MAX_BAUD = 300, 12_000_000
 
 #: Amaranth's simulator on the whole board top (UART, parser, detector, serializer), in clock
-#: cycles per second as measured on a quiet 2-core machine, for the estimate printed up front.
+#: cycles per second, for the estimate printed up front: a rough figure, not measured by the
+#: benchmark, that errs on the slow side.
 SIM_CYCLES_PER_S = 3000
 
 

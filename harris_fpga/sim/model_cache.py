@@ -229,7 +229,7 @@ def place(work, final, names):
 
 
 #: Files this process has found intact, with their inode, size and modification time then:
-#: hashed once, not on every run of a model (10 ms for a 5 MB one).
+#: hashed once, not on every run of a model, whose executable is megabytes.
 _checked = {}
 
 

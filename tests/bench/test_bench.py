@@ -8,7 +8,6 @@ import copy
 import json
 import math
 import re
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -24,9 +23,9 @@ from harris_fpga.photos import PHOTOS
 from harris_fpga.bench.run import SCHEMA_VERSION, _boards, plan
 from harris_fpga.bench.video import VIDEO_MODES, frame_rates
 from harris_fpga.config import HarrisConfig
+from tests.bench.page import PAGE
 
-DOCS = Path(__file__).resolve().parents[2] / "docs"
-PAGE, NOTES = DOCS / "performance.md", DOCS / "benchmark.md"
+NOTES = PAGE.parent / "benchmark.md"
 TIMED = ("verilator", "golden_model", "skimage", "pysim", "pysim_viewer", "pysim_vcd")
 
 
@@ -340,11 +339,12 @@ def test_bad_input(tmp_path, capsys, argv, message):
 
 
 def test_a_variant_too_large_is_refused_up_front(tmp_path):
-    # Every detector option given, so that none is fitted: 4096-pixel lines need more block RAM
-    # than the UP5K has, whatever else.
+    # Every detector option given, so that none is fitted (without a grid there are no
+    # corners per cell to fit): 4096-pixel lines need more block RAM than the UP5K has,
+    # whatever else.
     variant = Variant("icebreaker --max-width 4096", "icebreaker",
-                      ("--max-width", "4096", "--gaussian", "3", "--cell", "0", "--per-cell",
-                       "1", "--no-subpixel", "--no-budget-unit"))
+                      ("--max-width", "4096", "--gaussian", "3", "--cell", "0",
+                       "--no-subpixel", "--no-budget-unit"))
     row = build_variant(variant, tmp_path / "v", lambda message: None)
     assert row["refused"].startswith("the iCE40UP5K has 30 block RAMs, this configuration "
                                      "needs ") and "report" not in row
