@@ -121,9 +121,9 @@ def given_options(args):
 def from_args(args, defaults):
     """The configuration the options in ``args`` ask for: ``defaults`` with the options given.
 
-    ``--threshold`` without ``--budget`` is a fixed threshold, the budget off. ``--per-cell``
-    and ``--all-maxima`` need a grid: given where the configuration has none, they would be
-    silently unused.
+    ``--threshold`` without ``--budget`` is a fixed threshold, the budget off.
+    ``--all-maxima`` needs a grid to bypass. ``--per-cell`` with ``--cell 0`` is kept, unused,
+    as a board's fit offers ``--cell 0`` beside the options given.
 
     Raises
     ------
@@ -140,7 +140,4 @@ def from_args(args, defaults):
     if config.cell is None and values.get("all_maxima"):
         raise ConfigError(f"--all-maxima needs a grid to bypass: without one (--cell "
                           f"{NO_GRID}) every local maximum is emitted already")
-    if config.cell is None and "per_cell" in values:
-        raise ConfigError(f"--per-cell needs a grid: without one (--cell {NO_GRID}) no cell "
-                          f"keeps corners; leave --per-cell out")
     return config

@@ -113,17 +113,10 @@ def test_all_maxima_without_a_grid_is_refused(command):
 
 
 @pytest.mark.parametrize("command", COMMANDS)
-def test_per_cell_without_a_grid_is_refused(command):
-    # It would be a value recorded in the report and the model's key that nothing uses.
-    with pytest.raises(ConfigError, match=r"--per-cell needs a grid: without one \(--cell 0\)"):
-        _config(command, ["--per-cell", "2", "--cell", "0"])
-    assert _config(command, ["--per-cell", "2", "--cell", "16"]).per_cell == 2
-
-
-def test_per_cell_on_a_board_built_without_a_grid_is_refused():
-    # The iCEBreaker's defaults have no grid: --per-cell alone is refused there, not ignored.
-    with pytest.raises(ConfigError, match="--per-cell needs a grid"):
-        _config("icebreaker", ["--per-cell", "3"])
+def test_per_cell_without_a_grid_is_kept_as_a_board_fit_offers_it(command):
+    # The fit of a board offers `--cell 0` to a command line that gives --per-cell already.
+    config = _config(command, ["--per-cell", "2", "--cell", "0"])
+    assert (config.cell, config.per_cell, config.selects) == (None, 2, False)
 
 
 def test_only_the_options_given_are_in_the_namespace():

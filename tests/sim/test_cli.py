@@ -308,7 +308,6 @@ BAD = [
     (["--cell", "1"], "must be 0 (no grid) or in 2..4096, not 1"),
     (["--per-cell", "17"], "--per-cell"),
     (["--cell", "0", "--all-maxima"], "--all-maxima needs a grid"),
-    (["--cell", "0", "--per-cell", "2"], "--per-cell needs a grid"),
     (["--gaussian", "4"], "--gaussian"),
     (["--stall", "1"], "--stall"),
     (["--stall", "nan"], "--stall"),
