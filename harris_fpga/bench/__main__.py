@@ -5,7 +5,8 @@ measures everything (see :mod:`harris_fpga.bench`), prints progress on stderr an
 tables on stdout, and writes ``DIR/bench.json`` and ``DIR/bench.md``. Board builds go to
 ``DIR/boards/<board>/``, where ``--quick`` finds them again; with ``--variants``, the variant
 matrix's go to ``DIR/variants/<n>/``. ``--sequence-only`` measures the camera sequence alone,
-into ``DIR/sequence.json``, and prints its table.
+into ``DIR/sequence.json``, and prints its table. ``python -m harris_fpga.bench.markdown
+DIR/bench.json`` prints a finished run's page again without measuring.
 
 Exit status: 0 on success; 1 if a board build failed or a simulator disagreed with the golden
 model (the files are still written, with the failure in them), or if a simulator could not run
@@ -21,6 +22,7 @@ import sys
 import tempfile
 import time
 
+from ..cli_parser import OneLineParser
 from ..sim.model_cache import CacheError
 from .markdown import render
 from .run import machine, plan, run_bench, sequence_section
@@ -28,13 +30,6 @@ from .sequence import table as sequence_table
 from .throughput import DESIGN_WIDTHS
 
 _PROG = "python -m harris_fpga.bench"
-
-
-class _Parser(argparse.ArgumentParser):
-    """An argparse parser whose errors are a single line, not the usage block."""
-
-    def error(self, message):
-        self.exit(2, f"{self.prog}: error: {message}\n")
 
 
 def _frames(text):
@@ -55,7 +50,7 @@ def _frames(text):
 
 def build_parser():
     """The command line, documented in ``--help``."""
-    p = _Parser(prog=_PROG, description=(
+    p = OneLineParser(prog=_PROG, description=(
         "Measure the detector's performance figures in one run: throughput, board builds, "
         "comparisons, simulation speed and agreement. Writes DIR/bench.json and DIR/bench.md "
         "and prints the Markdown."))

@@ -12,7 +12,6 @@ busy one, the simulator using one core.
 ``python -m harris_fpga.bench.pysim_rate`` runs this section alone and prints its table.
 """
 
-import argparse
 import os
 import statistics
 import sys
@@ -21,19 +20,20 @@ from dataclasses import replace
 
 import numpy as np
 
+from ..cli_parser import OneLineParser
 from ..config import FRONT_END, HarrisConfig
 from ..image import default_image_path, load_gray
 from ..model import harris_sequence, primed_threshold
 from ..photos import centre_crop
 
-__all__ = ["BAND_ROWS", "measure_pysim_rate", "table"]
+__all__ = ["BAND_ROWS", "band_designs", "measure_pysim_rate", "table"]
 
-#: Rows of the band: 320×12, 3,840 pixels, so that three runs of both designs take under two
-#: minutes of CPU time (a 320×16 band took 130 s).
+#: Rows of the band: 320×12, 3,840 pixels, so that three runs of both designs take a couple
+#: of minutes of CPU time, not more (the page gives each run's seconds).
 BAND_ROWS = 12
 
 
-def _designs(gray):
+def band_designs(gray):
     """The main command's default design for the photo, and the plain one, at one threshold.
 
     The threshold is the one the command primes the budget with on the whole photo, so that
@@ -75,13 +75,12 @@ def measure_pysim_rate(log, *, rows=BAND_ROWS, width=None, repeats=3):
         and ``photo_minutes`` (the whole photo at the front end's cycles per CPU second, one
         cycle a pixel).
     """
-    from ..outputs import config_dict
     from ..sim.pysim import run_pysim
 
     path = default_image_path()
     gray = load_gray(path)
     crop = centre_crop(gray, width or gray.shape[1], rows)
-    designs = _designs(gray)
+    designs = band_designs(gray)
     expected = {name: harris_sequence([(crop, config)])[0]["corners"]
                 for name, config in designs.items()}
     out = dict(photo=path.name, photo_size=[gray.shape[1], gray.shape[0]],
@@ -105,7 +104,7 @@ def measure_pysim_rate(log, *, rows=BAND_ROWS, width=None, repeats=3):
                          cycles_per_s=result.cycles / wall,
                          cycles_per_cpu_s=result.cycles / cpu,
                          bit_exact=bool(np.array_equal(result.corners, expected[name])),
-                         config=config_dict(designs[name]))
+                         config=designs[name].to_json())
     rate = out["front_end"]["cycles_per_cpu_s"]
     out["front_end_slowdown"] = out["plain"]["cycles_per_cpu_s"] / rate
     out["photo_minutes"] = gray.size / rate / 60
@@ -138,8 +137,8 @@ def table(figures):
 
 
 def main(argv=None):
-    parser = argparse.ArgumentParser(prog="python -m harris_fpga.bench.pysim_rate",
-                                     description=__doc__.splitlines()[0])
+    parser = OneLineParser(prog="python -m harris_fpga.bench.pysim_rate",
+                           description=__doc__.splitlines()[0])
     parser.parse_args(argv)
     started = time.perf_counter()
 

@@ -12,7 +12,6 @@ from pathlib import Path
 
 from ..boards import board_fabric
 from ..config import HarrisConfig
-from ..outputs import config_dict
 from ..video_modes import MODES
 from .agreement import photo_agreement
 from .boards import BOARDS, build_board, load_reports, measure_variants
@@ -138,10 +137,16 @@ def machine():
             versions[package] = metadata.version(package)
         except metadata.PackageNotFoundError:
             versions[package] = None
-    # Other work on the machine slows every timed figure; the load says how busy it was.
-    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
     return dict(cpu=cpu, cores=os.cpu_count(), system=platform.platform(),
-                python=platform.python_version(), packages=versions, load_average_at_start=load)
+                python=platform.python_version(), packages=versions,
+                load_average_at_start=_load_average())
+
+
+def _load_average():
+    """The 1-minute load average: other work on the machine slows every timed figure, and the
+    load says how busy it was.
+    """
+    return os.getloadavg()[0] if hasattr(os, "getloadavg") else None
 
 
 def _boards(plan, boards_dir, log):
@@ -160,15 +165,12 @@ def _board_frame_rates(board, log):
     front-end units and the fabric's latencies, so each video mode that fits is simulated on
     the configuration the board was built with, on the board's fabric.
     """
-    config = HarrisConfig(max_width=board["max_width"], gaussian=board["gaussian"],
-                          cell=board.get("cell"), per_cell=board.get("per_cell", 1),
-                          subpixel=board.get("subpixel", False),
-                          budget_unit=board.get("budget_unit", False))
+    config = HarrisConfig.from_json(board["config"])
     sizes = [size for size in VIDEO_MODES if size[0] <= config.max_width]
     log(f"boards: {board['board']}'s design on {len(sizes)} video mode(s)")
     cycles = measure_throughput(sizes, [0.0], cache_dirs={}, log=log, config=config,
                                 fabric=board_fabric(board["board"])) if sizes else []
-    return frame_rates(board["fmax_mhz"], board["max_width"], cycles)
+    return frame_rates(board["fmax_mhz"], config.max_width, cycles)
 
 
 def _comparison(throughput, boards):
@@ -214,7 +216,7 @@ def run_bench(out_dir, plan, log):
                               pysim_size=plan.pysim_frame, repeats=plan.repeats,
                               pysim_repeats=plan.pysim_repeats, cache_dir=fresh, log=log)
         speed["verilator_compile_s"] = compile_s
-        speed["config"] = config_dict(speed_config)
+        speed["config"] = speed_config.to_json()
         result["speed"] = speed
         result["throughput"] = measure_throughput(plan.frames, STALLS, cache_dirs=cache_dirs,
                                                   log=log)
@@ -234,12 +236,15 @@ def run_bench(out_dir, plan, log):
         if "error" not in board:
             board["frame_rates"] = _board_frame_rates(board, log)
     result["boards"] = boards
-    result["variants"] = (measure_variants(Path(out_dir) / "variants", log) if plan.variants
-                          else None)
+    # The matrix's checks up front take seconds a build, its builds hours: every full run
+    # has the checks, and --variants the builds too.
+    result["variants"] = (None if plan.tiny else measure_variants(
+        Path(out_dir) / "variants", log, build=plan.variants))
     # Seconds of synthesis a board, which a --tiny run (whose figures mean nothing) skips.
     result["units"] = measure_units(log, boards=() if plan.tiny else ("icebreaker",))
     result["video_modes"] = {f"{w}x{h}": dict(total=[t[0], t[1]], standard=t[2])
                              for (w, h), t in VIDEO_MODES.items()}
     result["comparison"] = _comparison(result["throughput"], boards)
     result["wall_s"] = time.perf_counter() - started
+    result["load_average_at_end"] = _load_average()
     return result

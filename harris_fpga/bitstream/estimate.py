@@ -35,7 +35,7 @@ from amaranth.hdl import Fragment, Instance, MemoryInstance, Shape
 from amaranth.hdl import _ast
 
 __all__ = ["Capacity", "Needs", "DEVICES", "BLOCK_RAM_SHAPES", "DSP_WIDTH", "LUT_MODEL",
-           "ROUGH", "Shortfall", "block_rams", "listed", "needs", "shortfalls",
+           "ROUGH", "Shortfall", "block_rams", "listed", "needs", "platform_family", "shortfalls",
            "shortfall_text"]
 
 
@@ -80,16 +80,15 @@ _NOT_BLOCK = {"distributed", "logic", "registers"}
 #: Family → (LUTs, LUTs per flip-flop) of the LUT estimate, ``LUTs + per flip-flop × ffs``.
 #: The iCE40's is fitted to Yosys's LUT count (the build's, nextpnr's, is the same) of five
 #: syntheses of the iCEBreaker's UART top: at 1024 and 640-pixel lines with no front-end
-#: unit, at 640 with the grid selection (2 corners a cell), the sub-pixel unit or the budget;
-#: it comes within 6.1 % of each. The ECP5's is the 85F's default build's 14 810 LUTs (its
-#: 14 906 less the receive buffer's LUT RAM) over its 17 773 flip-flops counted here; the 25F's
-#: defaults, synthesised, have 11.8 % fewer LUTs than it estimates (Yosys's 7 203 LUT4s,
-#: 1 828 two-LUT carry cells and 48 two-LUT RAMs).
+#: unit, at 640 with the grid selection (2 corners a cell), the sub-pixel unit or the budget.
+#: The ECP5's is the 85F's default build's LUTs (less the receive buffer's LUT RAM) over its
+#: flip-flops counted here, and the 25F's defaults, synthesised, check it. Each fit's errors
+#: are in docs/timing.md (*Fitting the device*).
 LUT_MODEL = {"ice40": (1110, 0.661), "ecp5": (0, 0.833)}
 
 #: Family → how far the LUT and flip-flop estimates may be from the build's counts, as a
-#: fraction: the largest error measured, rounded up. The flip-flops come within 1.6 % of
-#: Yosys's on the iCE40's five, and 6.0 % and 7.4 % over on the ECP5's two.
+#: fraction: the largest error measured (docs/timing.md), rounded up, for the LUTs and the
+#: flip-flops alike.
 ROUGH = {"ice40": 0.10, "ecp5": 0.15}
 
 
@@ -103,6 +102,16 @@ class Needs(NamedTuple):
     brams: int
     dsps: int
     rough: float
+
+
+def platform_family(platform):
+    """A platform's FPGA family as Yosys's synthesis and the report readers name it:
+    ``"ice40"`` or ``"ecp5"``.
+    """
+    family = str(getattr(platform, "family", "")).lower()
+    if family not in ("ice40", "ecp5"):
+        raise ValueError(f"No iCE40 or ECP5 flow for the platform {platform!r}")
+    return family
 
 
 def block_rams(width, depth, family):
@@ -188,16 +197,16 @@ class _Count:
             self.lut_ram += 2 * math.ceil(width / 4) * math.ceil(depth / 16)
 
 
-def needs(design, platform, *, family, synth_opts=()):
-    """What ``design`` needs of a ``family`` device, synthesised with ``synth_opts``.
+def needs(design, platform, *, synth_opts=()):
+    """What ``design`` needs of a device of ``platform``'s family, synthesised with
+    ``synth_opts``.
 
     Parameters
     ----------
     design : Elaboratable
         Elaborated here, for ``platform``: a board's whole top-level, built afresh for this.
     platform : amaranth.build.Platform
-    family : str
-        ``"ice40"`` or ``"ecp5"``.
+        An iCE40 or ECP5 one (:func:`platform_family`).
     synth_opts : sequence of str
         The ``synth_*`` options: without ``-dsp`` the iCE40 maps no product to a DSP block.
 
@@ -205,6 +214,7 @@ def needs(design, platform, *, family, synth_opts=()):
     -------
     Needs
     """
+    family = platform_family(platform)
     count = _Count(family, dsp_products=family == "ecp5" or "-dsp" in synth_opts)
     count.fragment(Fragment.get(design, platform))
     base, per_ff = LUT_MODEL[family]

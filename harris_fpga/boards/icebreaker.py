@@ -16,16 +16,17 @@ from amaranth.lib import io
 from amaranth_boards.icebreaker import ICEBreakerPlatform
 
 from ..config import HarrisConfig
-from ..bitstream import BoardTop, board_main, detector_config
+from ..bitstream import BoardDefaults, BoardTop, board_main, detector_config
 from ..bitstream.clocks import ice40_pll, pll_domain
 from ..serial.top import SerialDetector
 from .fabrics import ICE40_UP5K
 
 #: Defaults: 1024-pixel lines, the 3×3 window, 3 Mbaud (the FT2232H runs it reliably) and a
-#: 48 MHz core clock (12 MHz × 4, an exact 16 clocks per bit), at which the build meets timing
-#: with the first of its placement seeds, 3: 49.69 MHz. At 89 % of the logic cells each seed
-#: stops on another path of 3 to 5 logic levels with 14 to 17 ns of routing, so the others
-#: (docs/timing.md gives each one's fmax) are there for a changed netlist. 48 MHz carries
+#: 48 MHz core clock (12 MHz × 4, an exact 16 clocks per bit). The build tries the seeds in
+#: turn until one meets timing, in the order written here, the last to meet first: with
+#: nearly every logic cell used, each seed stops on another path, so the others are there
+#: for a changed netlist (the performance page gives the build's fmax, docs/timing.md each
+#: seed's). 48 MHz carries
 #: 800×600 at 60 frames/s with VESA blanking (a 40 MHz pixel clock) and 640×480 at 60
 #: (25.175 MHz).
 #: 1024 rather than 640: the line buffers then fill their block RAMs exactly, so no read-data
@@ -34,8 +35,9 @@ from .fabrics import ICE40_UP5K
 #: (10 such squares) does not fit, and neither do the grid selection, the budget unit and the
 #: sub-pixel unit (``--cell 32``, ``--budget-unit``, ``--subpixel``), whose memories need block
 #: RAM: the sub-pixel unit's six lines of scores alone would take 48.
-DEFAULTS = dict(max_width=1024, gaussian=3, clock_mhz=48.0, baud=3_000_000,
-                seeds=(3, 4, 8, 5, 1, 2), cell=0, per_cell=1, subpixel=False, budget_unit=False)
+DEFAULTS = BoardDefaults(config=HarrisConfig(max_width=1024, gaussian=3, cell=None, per_cell=1,
+                                             subpixel=False, budget_unit=False),
+                         clock_mhz=48.0, baud=3_000_000, seeds=(3, 4, 8, 5, 1, 2))
 
 #: How the UP5K builds the detector: its 8 DSP blocks, the rest of the squares from logic.
 FABRIC = ICE40_UP5K
@@ -93,7 +95,7 @@ class ICEBreakerTop(Elaboratable):
         # The output pins are driven from flip-flops of their own, with no enable: the placer
         # puts them by the pins, and the link's logic stays by the link. Driven straight from
         # the link's registers, a 48 MHz build's critical path ran from the parser through the
-        # green LED's register enable, beside its pin: 22.8 ns, 17.5 ns of it routing.
+        # green LED's register enable, beside its pin, most of it routing.
         pins = Signal(3, init=0b001)
         m.d.sync += pins.eq(Cat(link.tx, link.busy, link.error))
         m.d.comb += [

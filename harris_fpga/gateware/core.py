@@ -36,7 +36,8 @@ class HarrisDetector(wiring.Component):
         the model's defaults, the hardware takes the ports.
     fabric : Fabric
         How the FPGA's fabric builds it (:class:`~.fabric.Fabric`: its multipliers and
-        memories, its DSP limit, the registers it needs), passed to every stage; the corners
+        memories, its DSP limit, the registers it needs), passed to every stage with a memory,
+        a multiplier or a window; the corners
         are the same on every fabric, their cycles follow its latencies. ``Fabric()``, the
         default, is the generic one.
     taps : bool
@@ -181,9 +182,8 @@ class HarrisDetector(wiring.Component):
             # The sub-pixel unit's line buffers spread the pipeline over more of the device:
             # a skid buffer on either side of it gives it, and the stages up to the Harris
             # stage, a ready of their own, a flip-flop like the tail's, so that no enable
-            # crosses the whole design (150 MHz ULX3S builds stopped on the tail's ready,
-            # routed 4.5 ns across the device into the Gaussian's registers, and with one skid
-            # buffer, 3.7 to 4.1 ns into the sub-pixel unit's).
+            # crosses the whole design: one before the unit keeps the tail's ready out of the
+            # Gaussian's registers, one after it out of the unit's.
             units["harris_skid"] = SkidBuffer(framed(harris.output_layout))
             units["subpixel"] = last = SubPixel(harris.output_layout, max_width=cfg.max_width,
                                                 gated=False, fabric=fabric)

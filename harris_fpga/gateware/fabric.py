@@ -3,9 +3,10 @@
 The stages are written once; where one fabric builds a part better another way (its own DSP
 and block RAM primitives, fewer DSP blocks than the detector has multipliers, a register that
 only a large or slow device needs), the choice is a field of :class:`Fabric`, and the value
-goes, as one argument, to :class:`~.core.HarrisDetector` and from there to every stage. The
-latency of each part follows from the value before elaboration, so a simulation given a
-board's fabric moves cycle for cycle as that board's build. The boards' values are the board
+goes, as one argument, to :class:`~.core.HarrisDetector` and from there to every stage with a
+memory, a multiplier or a window. The latency of each part follows from the value before
+elaboration, so a simulation given a board's fabric moves cycle for cycle as that board's
+build. The boards' values are the board
 layer's (:mod:`harris_fpga.boards.fabrics`); nothing here imports board code.
 """
 
@@ -30,14 +31,17 @@ class Fabric:
     TypeError
         If a field has the wrong type.
     ValueError
-        If ``dsp_multipliers`` is negative.
+        If ``dsp_multipliers`` is negative, or the multiplier's latency is not
+        :class:`~.multiplier.PipelinedMultiplier`'s.
     """
 
     multiplier: Callable = PipelinedMultiplier
     """Makes each DSP multiplier, with :class:`~.multiplier.PipelinedMultiplier`'s ports and
-    latency. That class is ``*`` between registers, which synthesis that folds registers into
-    its DSP blocks (the iCE40's SB_MAC16) maps whole; a fabric whose synthesis does not (Yosys
-    maps an ECP5 ``*`` to a MULT18X18D without its registers) instantiates its block with them.
+    latency (checked here: the stages carry their other fields beside the product for that
+    many clocks, as long as the logic squares take). That class is ``*`` between registers,
+    which synthesis that folds registers into its DSP blocks (the iCE40's SB_MAC16) maps
+    whole; a fabric whose synthesis does not (Yosys maps an ECP5 ``*`` to a MULT18X18D without
+    its registers) instantiates its block with them.
     """
 
     line_memory: Callable = LineMemory
@@ -80,8 +84,8 @@ class Fabric:
     flip-flops of their own (:class:`~.line_memory.RegisteredInputs`), a clock later: with
     8 corners a cell a bank's word spans 24 ECP5 block RAMs across the device, which the
     choice of the side that owns the bank reaches only from flip-flops within the clock. A
-    fabric whose banks fit a few block RAMs near each other saves the clock and about 900
-    flip-flops.
+    fabric whose banks fit a few block RAMs near each other saves the clock and a flip-flop
+    for each bit of every bank's address, data and enables.
     """
 
     receive_buffer: Callable = SyncFIFOBuffered
@@ -96,6 +100,10 @@ class Fabric:
             if not callable(getattr(self, name)):
                 raise TypeError(f"{name} must be a class or a factory, "
                                 f"not {getattr(self, name)!r}")
+        latency = getattr(self.multiplier, "latency", None)
+        if latency != PipelinedMultiplier.latency:
+            raise ValueError(f"Multiplier latency must be {PipelinedMultiplier.latency}, not "
+                             f"{latency!r}")
         dsps = self.dsp_multipliers
         if dsps is not None and (not isinstance(dsps, int) or isinstance(dsps, bool)):
             raise TypeError(f"dsp_multipliers must be an integer or None, not {dsps!r}")

@@ -12,9 +12,8 @@ from .stream import Latency, Stage, register, stage
 
 __all__ = ["HarrisExtractor"]
 
-#: Terms of the score added a clock: one carry chain, as two. Three terms (two chains in series
-#: on the iCE40, which has no three-input adder) were the 42 MHz iCEBreaker build's critical
-#: path, 21.9 ns, past the 20.8 ns of 48 MHz.
+#: Terms of the score added a clock: one carry chain, as two. Three terms are two chains in
+#: series on the iCE40, which has no three-input adder, too long for 48 MHz.
 _K_TERMS = 2
 
 
@@ -61,9 +60,6 @@ class HarrisExtractor(Stage):
         check_layout(input_layout, {"gxx": fx.G_DIAG, "gyy": fx.G_DIAG, "gxy": fx.G_CROSS,
                                     "taps": taps_layout("gxx", taps)})
         check_fabric(fabric)
-        latency = getattr(fabric.multiplier, "latency", None)
-        if latency != 2:
-            raise ValueError(f"Multiplier latency must be 2, not {latency!r}")
         self._config = config
         self._fabric = fabric
         carried = taps_layout("score", taps)
