@@ -41,9 +41,10 @@ def _length(m, value, name, en):
     groups = []
     for low in range(0, len(value), _GROUP):
         bits = value[low:low + _GROUP]
-        group = Signal(length.shape(), name=f"{name}_{low}")   # its bit length in the value
-        group_shift = Signal(shift.shape(), name=f"{name}_{low}_shift")
-        nonzero = Signal(name=f"{name}_{low}_nonzero")
+        # Its bit length in the value, and so on: data, reset-less as hist_bin's.
+        group = Signal(length.shape(), name=f"{name}_{low}", reset_less=True)
+        group_shift = Signal(shift.shape(), name=f"{name}_{low}_shift", reset_less=True)
+        nonzero = Signal(name=f"{name}_{low}_nonzero", reset_less=True)
         with m.If(en):
             m.d.sync += [group.eq(0), group_shift.eq(0), nonzero.eq(bits.any())]
             for bit in range(len(bits)):
@@ -64,16 +65,21 @@ def hist_bin(m, value, name, *, en=1):
     of 4 and by the rest, a clock each, as any two of them in one clock do not fit 150 MHz.
     """
     length, shift = _length(m, value, f"{name}_length", en)
-    early = Signal(value.shape(), name=f"{name}_early")
-    held = Signal(value.shape(), name=f"{name}_value")
-    held_length = Signal(length.shape(), name=f"{name}_held_length")
-    held_shift = Signal(shift.shape(), name=f"{name}_held_shift")
-    low = Signal(_M, name=f"{name}_low")                   # the value, when narrow
-    coarse = Signal(_M + 3, name=f"{name}_coarse")         # shifted by multiples of 4
-    fine = Signal(2, name=f"{name}_fine")                  # and the rest of the shift
-    wide = Signal(name=f"{name}_wide")                     # more bits than the mantissa
-    exponent = Signal(_CODE, name=f"{name}_exponent")      # the code's top bits, when wide
-    code = Signal(_CODE, name=name)
+    # Data, read where a valid flag says so: reset-less (timing.md, rule 3), so that the
+    # reset does not reach them through the synchronous resets Yosys makes of their
+    # multiplexers, from across the device.
+    def data(shape, part):
+        return Signal(shape, name=f"{name}_{part}", reset_less=True)
+    early = data(value.shape(), "early")
+    held = data(value.shape(), "value")
+    held_length = data(length.shape(), "held_length")
+    held_shift = data(shift.shape(), "held_shift")
+    low = data(_M, "low")                     # the value, when narrow
+    coarse = data(_M + 3, "coarse")           # shifted by multiples of 4
+    fine = data(2, "fine")                    # and the rest of the shift
+    wide = data(1, "wide")                    # more bits than the mantissa
+    exponent = data(_CODE, "exponent")        # the code's top bits, when wide
+    code = Signal(_CODE, name=name, reset_less=True)
     with m.If(en):
         m.d.sync += [early.eq(value), held.eq(early), held_length.eq(length),
                      held_shift.eq(shift),
@@ -181,7 +187,8 @@ class CornerBudget(wiring.Component):
                      b_valid.eq(sh_valid)]
         # c_valid[k], c_code[k]: the bin read k clocks ago; the last is the write stage's.
         c_valid = [b_valid] + [Signal(name=f"c_valid{k}") for k in range(1, lat + 3)]
-        c_code = [b_code] + [Signal(_CODE, name=f"c_code{k}") for k in range(1, lat + 3)]
+        c_code = [b_code] + [Signal(_CODE, name=f"c_code{k}", reset_less=True)
+                         for k in range(1, lat + 3)]
         for k in range(1, lat + 3):
             m.d.sync += [c_valid[k].eq(c_valid[k - 1]), c_code[k].eq(c_code[k - 1])]
         w_valid, w_code = c_valid[-1], c_code[-1]

@@ -125,7 +125,7 @@ class HarrisDetector(wiring.Component):
         its threshold (:attr:`~.budget.CornerBudget.answer_latency` and a register either
         side after the pixel is taken past the input's) waits there for it.
         """
-        total = SkidBuffer.LATENCY
+        total = SkidBuffer.LATENCY + SkidBuffer.LATENCY          # the input's and the gate's
         for unit in self._pipeline().values():
             total += unit.latency
         return total
@@ -253,17 +253,21 @@ class HarrisDetector(wiring.Component):
         pixel = skid.o
 
         # Frame gate and the run-time parameters of the frame in flight. `admitting` is a
-        # flip-flop, so that the input's ready is the pipeline's and one gate.
+        # flip-flop, so that the input's ready is one gate of flip-flops. The gate passes the
+        # pixels into a skid buffer of its own, so that the pipeline's ready meets the stream
+        # buffer's flip-flops alone, not the gate's logic spread about the input's.
         admitting = Signal(init=1)               # the frame before has left, this one is not in
         in_frame = Signal()                      # the frame's first pixel has been taken
         threshold = Signal(THRESHOLD)
         all_maxima = Signal()
+        m.submodules.gate = gate = SkidBuffer(framed(fx.GRAY))
+        wiring.connect(m, gate.o, sb.i)
         m.d.comb += [
-            sb.i.payload.value.eq(pixel.payload.data),
-            sb.i.payload.eol.eq(pixel.payload.eol),
-            sb.i.payload.eof.eq(pixel.payload.eof),
-            sb.i.valid.eq(pixel.valid & admitting),
-            pixel.ready.eq(sb.i.ready & admitting),
+            gate.i.payload.value.eq(pixel.payload.data),
+            gate.i.payload.eol.eq(pixel.payload.eol),
+            gate.i.payload.eof.eq(pixel.payload.eof),
+            gate.i.valid.eq(pixel.valid & admitting),
+            pixel.ready.eq(gate.i.ready & admitting),
             thr.threshold.eq(threshold),
             cs.threshold.eq(threshold),
         ]
