@@ -128,6 +128,21 @@ def test_model_is_reused(cache_dir):
     assert (after.st_ino, after.st_mtime_ns) == (before.st_ino, before.st_mtime_ns)
 
 
+def test_a_model_built_for_another_machine_is_not_reused(cache_dir, monkeypatch):
+    # The model is compiled with -march=native: in a cache shared with a machine whose
+    # compiler resolves native to other instruction sets, it is not that machine's model.
+    from harris_fpga.sim import verilator
+    from harris_fpga.sim.verilator import model_is_cached
+
+    compile_model(CONFIG, cache_dir)
+    assert "-march=native" in " ".join(verilator._MAKE_FLAGS)
+    assert model_is_cached(CONFIG, cache_dir)
+    here = verilator._native_target()
+    assert "-march=" in here
+    monkeypatch.setattr(verilator, "_native_target", lambda: here.replace("-march=", "-mother="))
+    assert not model_is_cached(CONFIG, cache_dir)
+
+
 _RACER = """
 import logging, sys
 from harris_fpga import HarrisConfig
