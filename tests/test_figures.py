@@ -73,6 +73,9 @@ NOT_MEASURED = {
     ("docs/cli.md", "15 %"): "the LUT estimate's stated tolerance on the ECP5",
     ("harris_fpga/serial/uart.py", "2 %"): "the baud divisor's refusal limit",
     ("harris_fpga/bitstream/clocks.py", "1 %"): "the PLL search's refusal limit",
+    # The design's latencies, counted from its code (tests/sim/test_sequence.py checks them).
+    ("README.md", "1 704 cycles"): "the default front end's drain at 256-pixel lines",
+    ("README.md", "242 cycles"): "CornerBudget.answer_latency",
     # Constants of a specification.
     ("README.md", "12 MHz"): "the iCEBreaker's oscillator",
     ("harris_fpga/boards/icebreaker.py", "12 MHz"): "the iCEBreaker's oscillator",

@@ -5,12 +5,14 @@ back, the same cycles in both engines, and the frames read lazily.
 
 import dataclasses
 import weakref
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from harris_fpga import HarrisConfig
 from harris_fpga.boards.fabrics import ECP5
+from harris_fpga.config import FRONT_END
 from harris_fpga.gateware.budget import CornerBudget
 from harris_fpga.gateware.core import HarrisDetector
 from harris_fpga.gateware.corner_stream import CornerStream
@@ -314,3 +316,20 @@ def test_every_frame_must_be_of_the_design():
     assert next(results).index == 0
     with pytest.raises(ValueError, match="frame 1's design"):
         next(results)
+
+
+def _narrowest_covered(config):
+    return next(w for w in range(1, config.max_width + 1) if _scan_covered(config, w))
+
+
+def test_the_readmes_drain_and_scan_figures_are_the_designs():
+    # The README counts a camera's margins from the design's latencies: say them as they are.
+    readme = " ".join((Path(__file__).resolve().parents[2] / "README.md")
+                      .read_text(encoding="utf-8").split())
+    front = dataclasses.replace(FRONT_END, max_width=256)
+    plain = dataclasses.replace(front, cell=None, subpixel=False)
+    drain = f"{_drain(front, 256):,}".replace(",", " ")
+    assert f"({drain} cycles for the default front end at 256-pixel lines" in readme
+    assert f"(`CornerBudget.answer_latency`, {CornerBudget().answer_latency} cycles)" in readme
+    assert (f"narrower than {_narrowest_covered(front)} pixels for the default front end, "
+            f"{_narrowest_covered(plain)} without the grid and the sub-pixel unit") in readme
