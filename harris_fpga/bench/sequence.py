@@ -191,10 +191,10 @@ def table(figures):
         ("Peak memory (GiB): this process; largest child",
          f"{gib(figures['peak_rss_bytes']['self'])}; "
          f"{gib(figures['peak_rss_bytes']['children'])}"),
-        ("Input stalls", f"{figures['input_stalls']:,} in {figures['frames_stalled']} frames "
-                         f"(at most {figures['max_frame_stalls']:,} in one)"
-                         + (f"; the first at cycle {stall['cycle']:,}, frame {stall['frame']}"
-                            if stall else "")),
+        ("Input stalls", f"{figures['input_stalls']:,} in {figures['frames']} frames"
+                         + (f", in {figures['frames_stalled']} of them (at most "
+                            f"{figures['max_frame_stalls']:,} in one); the first at cycle "
+                            f"{stall['cycle']:,}, frame {stall['frame']}" if stall else "")),
         ("Corners per frame (min, median, max)",
          f"{figures['corners']['min']}, {figures['corners']['median']:g}, "
          f"{figures['corners']['max']}"),
