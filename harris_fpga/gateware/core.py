@@ -6,7 +6,7 @@ from amaranth.lib.wiring import In, Out
 
 from .. import fixedpoint as fx
 from ..config import HarrisConfig
-from .budget import CornerBudget, Request
+from .budget import CornerBudget
 from .corner_stream import CornerStream
 from .fabric import Fabric, check_fabric
 from .gaussian import Gaussian
@@ -122,9 +122,8 @@ class HarrisDetector(wiring.Component):
         frame's closing corner record comes one cycle after its last pixel's taps (without the
         grid selection, which emits a band after its last line). With the budget unit, a
         frame whose first pixel reaches the thresholding unit before the budget has picked
-        its threshold (:attr:`~.budget.CornerBudget.answer_latency`, after the request's
-        register and skid buffer, then the threshold's register, from the pixel taken past the
-        input's) waits there for it.
+        its threshold (:attr:`~.budget.CornerBudget.answer_latency` and a register either
+        side after the pixel is taken past the input's) waits there for it.
         """
         total = SkidBuffer.LATENCY + SkidBuffer.LATENCY          # the input's and the gate's
         for unit in self._pipeline().values():
@@ -289,13 +288,8 @@ class HarrisDetector(wiring.Component):
                 m.d.sync += threshold.eq(self.threshold)
         if cfg.budget_unit:
             # The request carries the ports, latched so that they hold until it is taken.
-            # It reaches the budget through a skid buffer, so that its handshake here takes
-            # the buffer's ready, a flip-flop, rather than the budget's state decoded across
-            # the device. `pending` holds the thresholding unit's input from the request to
-            # the answer: the frame before has left, so whatever reaches it then is of this
-            # frame.
-            m.submodules.request = request = SkidBuffer(Request)
-            wiring.connect(m, request.o, budget.request)
+            # `pending` holds the thresholding unit's input from the request to the answer:
+            # the frame before has left, so whatever reaches it then is of this frame.
             pending = Signal()
             m.d.comb += [
                 budget.next.ready.eq(1),
@@ -305,13 +299,13 @@ class HarrisDetector(wiring.Component):
             ]
             with m.If(first):
                 m.d.sync += [
-                    request.i.valid.eq(1),
-                    request.i.payload.target.eq(self.budget),
-                    request.i.payload.threshold.eq(self.threshold),
+                    budget.request.valid.eq(1),
+                    budget.request.payload.target.eq(self.budget),
+                    budget.request.payload.threshold.eq(self.threshold),
                     pending.eq(1),
                 ]
-            with m.If(request.i.valid & request.i.ready):
-                m.d.sync += request.i.valid.eq(0)
+            with m.If(budget.request.valid & budget.request.ready):
+                m.d.sync += budget.request.valid.eq(0)
             with m.If(budget.next.valid):
                 m.d.sync += [threshold.eq(budget.next.payload), pending.eq(0)]
         else:

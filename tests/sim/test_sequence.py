@@ -179,16 +179,15 @@ def _drain(config, width):
 
 def _scan_covered(config, width):
     """Whether a frame's threshold is there before its first pixel reaches the thresholding
-    unit: the budget takes the request two clocks after the pixel is taken past the input's
-    register (the request's register and skid buffer), answers `answer_latency` clocks later,
-    and the threshold is in its register a clock after that, while the pixel has the latency
-    but for those two registers to go.
+    unit: the budget takes the request a clock after the pixel is taken past the input's
+    register, answers `answer_latency` clocks later, and the threshold is in its register a
+    clock after that, while the pixel has the latency but for those two registers to go.
     """
     if not config.budget_unit:
         return True
     arrives = (HarrisDetector(config).latency.at(width) - SkidBuffer.LATENCY.at(width)
                - ThresholdingUnit.LATENCY.at(width))
-    return arrives >= 1 + SkidBuffer.LATENCY.at(width) + CornerBudget().answer_latency + 1
+    return arrives >= 1 + CornerBudget().answer_latency + 1
 
 
 @pytest.mark.parametrize("config", [PLAIN, FRONT.at(budget=8)], ids=["plain", "front_end"])
