@@ -140,5 +140,5 @@ def test_the_boards_defaults_are_configurations():
     assert isinstance(icebreaker.DEFAULTS.config, HarrisConfig)
     assert icebreaker.DEFAULTS.options() == dict(
         max_width=1024, gaussian=3, cell=None, per_cell=1, subpixel=False, budget_unit=False,
-        clock_mhz=48.0, baud=3_000_000, seeds=(3, 4, 8, 5, 1, 2), variant=None)
-    assert ulx3s.DEFAULTS.variant == "85F" and ulx3s.DEFAULTS.seeds == (1, 3, 2)
+        clock_mhz=48.0, baud=3_000_000, seeds=(8, 3, 4, 5, 1, 2), variant=None)
+    assert ulx3s.DEFAULTS.variant == "85F" and ulx3s.DEFAULTS.seeds == (3, 1, 2)

@@ -37,7 +37,7 @@ from .fabrics import ICE40_UP5K
 #: RAM: the sub-pixel unit's six lines of scores alone would take 48.
 DEFAULTS = BoardDefaults(config=HarrisConfig(max_width=1024, gaussian=3, cell=None, per_cell=1,
                                              subpixel=False, budget_unit=False),
-                         clock_mhz=48.0, baud=3_000_000, seeds=(3, 4, 8, 5, 1, 2))
+                         clock_mhz=48.0, baud=3_000_000, seeds=(8, 3, 4, 5, 1, 2))
 
 #: How the UP5K builds the detector: its 8 DSP blocks, the rest of the squares from logic.
 FABRIC = ICE40_UP5K

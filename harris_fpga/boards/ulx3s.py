@@ -41,7 +41,7 @@ DEFAULT_VARIANT = "85F"
 #: (:mod:`harris_fpga.bitstream.fit`).
 DEFAULTS = BoardDefaults(config=HarrisConfig(max_width=1920, gaussian=5, cell=32, per_cell=8,
                                              subpixel=True, budget_unit=True),
-                         clock_mhz=150.0, baud=3_000_000, seeds=(1, 3, 2),
+                         clock_mhz=150.0, baud=3_000_000, seeds=(3, 1, 2),
                          variant=DEFAULT_VARIANT)
 
 #: How the ECP5 builds the detector: its own blocks and the registers 150 MHz needs.
