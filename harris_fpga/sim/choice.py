@@ -16,13 +16,13 @@ __all__ = ["PYSIM_CYCLES_PER_S", "PYSIM_BUDGET_S", "expected_cycles", "pysim_sec
 #: core, so per second on an idle machine), elaboration included: the benchmark's "Amaranth
 #: simulator rate behind the engine choice" row (``python -m harris_fpga.bench.pysim_rate``) of
 #: docs/performance.md, which a test holds this to.
-PYSIM_CYCLES_PER_S = 383
+PYSIM_CYCLES_PER_S = 588
 #: The 5×5 window's cost, an estimate from its extra adders and line, which no benchmark
 #: section measures.
 _GAUSSIAN_5_SLOWDOWN = 1.2
 #: Without the grid selection, sub-pixel and budget units the design is faster: the plain
 #: design's cycles per CPU second over the default's, from the same section.
-_FRONT_END_SLOWDOWN = 2.04
+_FRONT_END_SLOWDOWN = 1.95
 
 #: Longest estimated run for which Amaranth's simulator is chosen by default.
 PYSIM_BUDGET_S = 90

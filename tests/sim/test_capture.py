@@ -148,7 +148,7 @@ def test_backend_choice():
     assert choose_backend(4000 * 3000, config, vcd=True)[0] == "pysim"
     # The budget holds the crops a test or a first look would run, stalls included.
     assert pysim_seconds(64 * 48, config, 0.3) <= PYSIM_BUDGET_S < pysim_seconds(
-        240 * 180, config, 0.0)
+        320 * 240, config, 0.0)
     base = HarrisConfig(max_width=320)
     assert pysim_seconds(320 * 240, base, 0.0) < pysim_seconds(320 * 240, config, 0.0)
 
