@@ -41,7 +41,8 @@ def _length(m, value, name, en):
     groups = []
     for low in range(0, len(value), _GROUP):
         bits = value[low:low + _GROUP]
-        # Its bit length in the value, and so on: data, reset-less as hist_bin's.
+        # The group's bit length in the value, its shift and whether it is non-zero: data,
+        # reset-less as hist_bin's registers are.
         group = Signal(length.shape(), name=f"{name}_{low}", reset_less=True)
         group_shift = Signal(shift.shape(), name=f"{name}_{low}_shift", reset_less=True)
         nonzero = Signal(name=f"{name}_{low}_nonzero", reset_less=True)
