@@ -5,6 +5,7 @@ back, the same cycles in both engines, and the frames read lazily.
 
 import dataclasses
 import weakref
+from functools import cache
 from pathlib import Path
 
 import numpy as np
@@ -177,6 +178,12 @@ def _drain(config, width):
     return detector.corner_latency.at(width) + 1
 
 
+@cache
+def _latency(config):
+    """The detector's latency, built once a configuration: widths are scanned over it."""
+    return HarrisDetector(config).latency
+
+
 def _scan_covered(config, width):
     """Whether a frame's threshold is there before its first pixel reaches the thresholding
     unit: the budget takes the request a clock after the pixel is taken past the input's
@@ -185,7 +192,7 @@ def _scan_covered(config, width):
     """
     if not config.budget_unit:
         return True
-    arrives = (HarrisDetector(config).latency.at(width) - SkidBuffer.LATENCY.at(width)
+    arrives = (_latency(config).at(width) - SkidBuffer.LATENCY.at(width)
                - ThresholdingUnit.LATENCY.at(width))
     return arrives >= 1 + CornerBudget().answer_latency + 1
 
